@@ -1,0 +1,1 @@
+"""Adversaries: lying insiders, outsiders and GNSS attackers (`swarm-adversary`)."""

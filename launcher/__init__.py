@@ -1,0 +1,1 @@
+"""The geoswarm launcher: plans missions, runs swarms, reports results (`swarm`)."""

@@ -1,0 +1,1 @@
+"""geoswarm drone daemon: one drone, one process."""

@@ -1,0 +1,139 @@
+"""Every protocol message as a frozen dataclass.
+
+A message is a `Header` (who, which mission, which step and attempt, which phase) and
+a body. The wire form and signatures live in `swarmd.codec`; this module is pure data
+plus the commitment hash, so the core can reason about messages without bytes.
+
+`attempt` counts retries of one step: a drone that re-measures after a no-decision
+sends fresh messages under a new attempt, which is not equivocation.
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import struct
+from dataclasses import dataclass
+from typing import NewType
+
+DroneId = NewType("DroneId", int)
+
+NONCE_BYTES = 16
+DIGEST_BYTES = 32
+SEEN_DIGEST_BYTES = 8
+
+
+class Phase(enum.IntEnum):
+    """The message kinds, one per protocol phase that publishes."""
+
+    COMMIT = 1
+    REVEAL = 2
+    WITHDRAW = 3
+    DECIDE = 4
+    ABSTAIN = 5
+    EVIDENCE = 6
+
+
+@dataclass(frozen=True)
+class Header:
+    mission_id: str
+    step: int
+    attempt: int
+    sender: DroneId
+
+
+@dataclass(frozen=True)
+class Commit:
+    """H(position ‖ nonce ‖ header): binds a drone to a position before any is revealed."""
+
+    header: Header
+    digest: bytes
+
+
+@dataclass(frozen=True)
+class Reveal:
+    """The measured position. Under commit-reveal it must match the sender's Commit.
+
+    With commit-reveal off (the paper's plain broadcast) the nonce is empty.
+    """
+
+    header: Header
+    pos_enu_m: tuple[float, ...]
+    nonce: bytes
+
+
+@dataclass(frozen=True)
+class Withdraw:
+    """The sender sits out this step (no GNSS fix, could not reach its point, ...)."""
+
+    header: Header
+    reason: str
+
+
+@dataclass(frozen=True)
+class Decide:
+    """The sender's decision for the step.
+
+    `seen` lists, for every position the sender used, the sender of it and the first
+    SEEN_DIGEST_BYTES of the digest of the signed envelope it accepted. Peers compare
+    it with their own copies to expose equivocation they could not see directly.
+    """
+
+    header: Header
+    waypoint_enu_m: tuple[float, ...]
+    inliers: tuple[DroneId, ...]
+    outliers: tuple[DroneId, ...]
+    seen: tuple[tuple[DroneId, bytes], ...]
+
+
+@dataclass(frozen=True)
+class Abstain:
+    """The sender reached no decision this attempt; `reason` says why."""
+
+    header: Header
+    reason: str
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """Signed envelopes from `accused`.
+
+    One envelope is a conflict notice ("this is what I received from them"); two
+    different envelopes for the same (step, attempt, phase) are a proof of
+    equivocation that any peer can verify on its own.
+    """
+
+    header: Header
+    accused: DroneId
+    envelopes: tuple[bytes, ...]
+
+
+Message = Commit | Reveal | Withdraw | Decide | Abstain | Evidence
+
+PHASE_OF: dict[type[Message], Phase] = {
+    Commit: Phase.COMMIT,
+    Reveal: Phase.REVEAL,
+    Withdraw: Phase.WITHDRAW,
+    Decide: Phase.DECIDE,
+    Abstain: Phase.ABSTAIN,
+    Evidence: Phase.EVIDENCE,
+}
+
+
+def phase_of(message: Message) -> Phase:
+    return PHASE_OF[type(message)]
+
+
+def commitment_digest(header: Header, pos_enu_m: tuple[float, ...], nonce: bytes) -> bytes:
+    """SHA-256 over the header, the position (float64, big-endian) and the nonce."""
+    h = hashlib.sha256()
+    h.update(header.mission_id.encode())
+    h.update(struct.pack(">qqq", header.step, header.attempt, header.sender))
+    h.update(struct.pack(f">{len(pos_enu_m)}d", *pos_enu_m))
+    h.update(nonce)
+    return h.digest()
+
+
+def envelope_digest(envelope: bytes) -> bytes:
+    """Short digest of a signed envelope, as carried in `Decide.seen`."""
+    return hashlib.sha256(envelope).digest()[:SEEN_DIGEST_BYTES]
