@@ -133,8 +133,8 @@ def _threshold_and_weight(criterion: Criterion, quorum: Quorum) -> tuple[int, in
 
 def _log_factorials(count: int) -> FloatArray:
     """log(k!) for k = 0..count-1."""
-    logs = np.log(np.arange(1, max(count, 1), dtype=np.float64))
-    return np.concatenate(([0.0], np.cumsum(logs)))[:count]
+    # lgamma is accurate to an ulp; a running sum of logs drifts by ~1e-13 at k ~ 100.
+    return np.array([math.lgamma(k + 1.0) for k in range(count)], dtype=np.float64)
 
 
 def poisson_pmf(means: FloatArray, support: int) -> FloatArray:
@@ -283,4 +283,7 @@ def wilson_interval(
     denominator = 1.0 + z * z / trials
     centre = (rate + z * z / (2.0 * trials)) / denominator
     half = z * np.sqrt(rate * (1.0 - rate) / trials + z * z / (4.0 * trials**2)) / denominator
-    return np.clip(centre - half, 0.0, 1.0), np.clip(centre + half, 0.0, 1.0)
+    # At 0 or `trials` successes the bound is exactly 0 or 1; rounding would leave ~1e-17.
+    lower = np.where(rate <= 0.0, 0.0, np.clip(centre - half, 0.0, 1.0))
+    upper = np.where(rate >= 1.0, 1.0, np.clip(centre + half, 0.0, 1.0))
+    return lower, upper
