@@ -113,7 +113,9 @@ def _convert_tuple(hint: Any, value: object, path: str) -> tuple[Any, ...]:
         return tuple(_convert(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
     if len(args) != len(value):
         raise ConfigError(f"{path}: expected {len(args)} items, got {len(value)}")
-    return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    return tuple(
+        _convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True))
+    )
 
 
 def _convert_scalar(hint: Any, value: object, path: str) -> Any:

@@ -1,0 +1,422 @@
+"""Robust waypoint solver: find the sphere most drones agree on, then Q = c + r·v.
+
+Theory of operation
+-------------------
+Honest drones report points on one hidden circle (d = 2) or sphere (d = 3); up to f
+liars report anything. `solve` looks for a sphere that at least `threshold` reports
+lie within `tolerance_m` of. With the planner's certificate (threshold T = f + m* + 1,
+where no sphere whose waypoint is far from the truth can hold more than m* honest
+points) any such sphere is the true one, so the solver may accept the first it finds.
+
+Search, in both modes, fits the exact sphere through d + 1 reports, counts support,
+and refits a candidate by geometric least squares (Gauss-Newton from an algebraic
+Kåsa start) on its inliers, then recounts:
+- exhaustive: every (d+1)-subset when there are few enough. Every candidate that
+  survives refit is compared, and two with waypoints far apart mean NO DECISION
+  (ambiguous), never a guess.
+- RANSAC: random subsets in growing batches, first accept after refit, with the trial
+  count capped by the probability of drawing d + 1 inliers from a sphere holding
+  `threshold` of the m reports. Far-apart rivals met along the way still abstain.
+
+Everything is vectorised over candidates; the module is pure (numpy only).
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+import math
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+import numpy.typing as npt
+
+from swarmd.errors import SolverInputError
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.intp]
+BoolArray = npt.NDArray[np.bool_]
+
+EXHAUSTIVE_LIMIT = 20_000  # max number of (d+1)-subsets searched exhaustively
+DEFAULT_CONFIDENCE = 1.0 - 1e-9  # RANSAC: chance of drawing one all-inlier subset
+MAX_RANSAC_TRIALS = 100_000
+UNIT_TOLERANCE = 1e-6
+# |det| / product of row norms below this means collinear or coplanar points.
+DEGENERACY_RATIO = 1e-9
+REFIT_ROUNDS = 3
+GAUSS_NEWTON_STEPS = 25
+
+
+class NoDecisionReason(enum.StrEnum):
+    NOT_ENOUGH_SUPPORT = "not_enough_support"
+    AMBIGUOUS = "ambiguous"
+    DEGENERATE = "degenerate"
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """A circle (d = 2) or sphere (d = 3)."""
+
+    centre: FloatArray
+    radius: float
+
+    def residuals(self, points_m: FloatArray) -> FloatArray:
+        """Signed distance of each point from the surface (positive outside)."""
+        return np.asarray(np.linalg.norm(points_m - self.centre, axis=1) - self.radius)
+
+    def waypoint(self, direction: FloatArray) -> FloatArray:
+        return np.asarray(self.centre + self.radius * direction)
+
+
+@dataclass(frozen=True)
+class Solution:
+    """A decision: the sphere, its waypoint, and which reports support it."""
+
+    sphere: Sphere
+    waypoint: FloatArray
+    inliers: tuple[int, ...]
+    outliers: tuple[int, ...]
+    rms_residual_m: float
+    method: str
+    trials: int
+
+    @property
+    def centre(self) -> FloatArray:
+        return self.sphere.centre
+
+    @property
+    def radius(self) -> float:
+        return self.sphere.radius
+
+
+@dataclass(frozen=True)
+class NoDecision:
+    """No sphere can be trusted: hold and retry, never guess."""
+
+    reason: NoDecisionReason
+    best_support: int
+    method: str
+    trials: int
+
+
+SolveResult = Solution | NoDecision
+
+
+def solve(
+    points_m: npt.ArrayLike,
+    direction: npt.ArrayLike,
+    *,
+    tolerance_m: float,
+    threshold: int,
+    rng: np.random.Generator | None = None,
+    ambiguity_m: float | None = None,
+    exhaustive_limit: int = EXHAUSTIVE_LIMIT,
+    confidence: float = DEFAULT_CONFIDENCE,
+) -> SolveResult:
+    """Find the waypoint Q = c + r·v from reported points, or refuse to guess.
+
+    `points_m` is an (m, d) array of reports (d = 2 or 3), `direction` the public
+    unit vector v. A sphere is accepted only when at least `threshold` reports lie
+    within `tolerance_m` of it after a least-squares refit on those reports. Two
+    accepted spheres whose waypoints differ by more than `ambiguity_m` (default
+    4 × tolerance) give NoDecision(AMBIGUOUS). `rng` drives RANSAC (seeded default).
+    Raises SolverInputError for NaN/inf, wrong shapes, a non-unit v or m < d + 1.
+    """
+    points, unit = _validated(points_m, direction, tolerance_m, threshold)
+    if threshold > len(points):
+        return NoDecision(NoDecisionReason.NOT_ENOUGH_SUPPORT, 0, "none", 0)
+    search = _Search(points, unit, tolerance_m, threshold, ambiguity_m or 4.0 * tolerance_m)
+    if math.comb(len(points), points.shape[1] + 1) <= exhaustive_limit:
+        return search.exhaustive()
+    return search.ransac(rng or np.random.default_rng(0), confidence)
+
+
+def spheres_through(subsets_m: FloatArray) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Exact spheres through each set of d + 1 points, vectorised.
+
+    `subsets_m` has shape (N, d+1, d). Returns centres (N, d), radii (N,) and a mask
+    of the subsets that were well-posed (not collinear or coplanar); the centres and
+    radii of the others are NaN.
+    """
+    anchor = subsets_m[:, 0, :]
+    rel = subsets_m[:, 1:, :] - anchor[:, None, :]  # rows a_i; solve a_i·x = |a_i|²/2
+    half_sq = 0.5 * np.einsum("nij,nij->ni", rel, rel)
+    # Cramer's rule in closed form: far faster than batched LAPACK for 2x2 and 3x3.
+    if rel.shape[1] == 2:
+        a, b = rel[:, 0], rel[:, 1]
+        det = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        numer = np.stack(
+            [
+                half_sq[:, 0] * b[:, 1] - half_sq[:, 1] * a[:, 1],
+                half_sq[:, 1] * a[:, 0] - half_sq[:, 0] * b[:, 0],
+            ],
+            axis=1,
+        )
+    else:
+        a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
+        bc, ca, ab = np.cross(b, c), np.cross(c, a), np.cross(a, b)
+        det = np.einsum("ni,ni->n", a, bc)
+        numer = half_sq[:, 0:1] * bc + half_sq[:, 1:2] * ca + half_sq[:, 2:3] * ab
+    scale = np.prod(np.linalg.norm(rel, axis=2), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ok = np.abs(det) > DEGENERACY_RATIO * scale
+        offset = numer / np.where(ok, det, np.nan)[:, None]
+    ok &= np.all(np.isfinite(offset), axis=1)
+    centres = np.where(ok[:, None], anchor + offset, np.nan)
+    radii = np.where(ok, np.sqrt(np.einsum("ni,ni->n", offset, offset)), np.nan)
+    return centres, radii, ok
+
+
+def sphere_through(points_m: npt.ArrayLike) -> Sphere | None:
+    """The exact sphere through d + 1 points, or None when they are degenerate."""
+    subset = np.asarray(points_m, dtype=np.float64)[None, ...]
+    centres, radii, ok = spheres_through(subset)
+    return Sphere(centres[0], float(radii[0])) if ok[0] else None
+
+
+def fit_algebraic(points_m: FloatArray) -> Sphere | None:
+    """Kåsa fit: least squares on |p|² = 2p·c + k, on centred and scaled points."""
+    mean = points_m.mean(axis=0)
+    scale = float(np.abs(points_m - mean).max()) or 1.0
+    local = (points_m - mean) / scale
+    design = np.hstack([2.0 * local, np.ones((len(local), 1))])
+    target = np.einsum("ij,ij->i", local, local)
+    solution, _, rank, _ = np.linalg.lstsq(design, target, rcond=None)
+    if rank < design.shape[1]:
+        return None
+    centre_local = solution[:-1]
+    radius_sq = solution[-1] + centre_local @ centre_local
+    if radius_sq <= 0:
+        return None
+    return Sphere(mean + scale * centre_local, scale * math.sqrt(radius_sq))
+
+
+def refit_geometric(points_m: FloatArray, start: Sphere) -> Sphere:
+    """Geometric least squares (Gauss-Newton on |p - c| - r) from `start`."""
+    centre, radius = start.centre.copy(), start.radius
+    for _ in range(GAUSS_NEWTON_STEPS):
+        diff = points_m - centre
+        dist = np.linalg.norm(diff, axis=1)
+        if np.any(dist == 0):
+            break
+        jacobian = np.hstack([-diff / dist[:, None], -np.ones((len(dist), 1))])
+        step, *_ = np.linalg.lstsq(jacobian, -(dist - radius), rcond=None)
+        centre, radius = centre + step[:-1], radius + float(step[-1])
+        if np.linalg.norm(step) < 1e-9 * max(1.0, abs(radius)):
+            break
+    return Sphere(centre, abs(radius))
+
+
+def fit_least_squares(points_m: FloatArray, start: Sphere | None = None) -> Sphere | None:
+    """Best-fit sphere: algebraic start (unless given), then geometric refinement."""
+    initial = start or fit_algebraic(points_m)
+    if initial is None or len(points_m) < points_m.shape[1] + 1:
+        return initial
+    refined = refit_geometric(points_m, initial)
+    return refined if np.all(np.isfinite(refined.centre)) else initial
+
+
+def support_mask(
+    points_m: FloatArray, centres: FloatArray, radii: FloatArray, tol: float
+) -> BoolArray:
+    """(N, m) mask: report j lies within `tol` of candidate sphere i."""
+    # |p - c|² from one matrix product; compare squared distances with (r ± tol)².
+    dist_sq = (
+        np.einsum("ij,ij->i", points_m, points_m)[None, :]
+        - 2.0 * centres @ points_m.T
+        + np.einsum("ij,ij->i", centres, centres)[:, None]
+    )
+    inner = np.maximum(radii - tol, 0.0) ** 2
+    outer = (radii + tol) ** 2
+    return np.asarray((dist_sq >= inner[:, None]) & (dist_sq <= outer[:, None]))
+
+
+def ransac_trials(points: int, threshold: int, dim: int, confidence: float) -> int:
+    """Trials so that, if `threshold` of `points` reports share a sphere, some draw of
+    d + 1 distinct reports comes only from them with probability `confidence`."""
+    k = dim + 1
+    if threshold < k or points < k:
+        return 0
+    p_all_in = math.comb(threshold, k) / math.comb(points, k)
+    if p_all_in >= 1.0:
+        return 1
+    return min(MAX_RANSAC_TRIALS, math.ceil(math.log(1 - confidence) / math.log(1 - p_all_in)))
+
+
+class _Search:
+    """One solve: the points, the rules, and what the search has met so far."""
+
+    def __init__(
+        self, points: FloatArray, unit: FloatArray, tol: float, threshold: int, ambiguity_m: float
+    ) -> None:
+        # Work relative to the centroid: keeps squared distances well conditioned.
+        self.origin = points.mean(axis=0)
+        self.points, self.unit, self.tol = points - self.origin, unit, tol
+        self.threshold, self.ambiguity_m = threshold, ambiguity_m
+        self.best_support = 0
+        self.any_well_posed = False
+
+    def exhaustive(self) -> SolveResult:
+        m, dim = self.points.shape
+        index = _all_subsets(m, dim + 1)
+        masks = self._strong_masks(index)
+        order = np.argsort(-masks.sum(axis=1), kind="stable")  # best supported first
+        return self._settle(masks[order], "exhaustive", len(index))
+
+    def ransac(self, rng: np.random.Generator, confidence: float) -> SolveResult:
+        m, dim = self.points.shape
+        # Draws are with replacement (fast); duplicates come out degenerate, so the
+        # budget is divided by the chance that d + 1 draws are distinct.
+        distinct = math.prod((m - i) / m for i in range(dim + 1))
+        budget = math.ceil(ransac_trials(m, self.threshold, dim, confidence) / distinct)
+        done, batch, seen = 0, 64, np.zeros((0, m), dtype=bool)
+        while done < budget:
+            size = min(batch, budget - done)
+            seen = np.vstack([seen, self._strong_masks(rng.integers(0, m, size=(size, dim + 1)))])
+            done, batch = done + size, batch * 2
+            result = self._settle(seen, "ransac", done)
+            if isinstance(result, Solution) or result.reason == NoDecisionReason.AMBIGUOUS:
+                return result
+        return self._no_decision("ransac", done)
+
+    def _strong_masks(self, index: IntArray) -> BoolArray:
+        """Distinct inlier masks of exact-fit candidates that reach the threshold."""
+        centres, radii, ok = spheres_through(self.points[index])
+        if not ok.any():
+            return np.zeros((0, len(self.points)), dtype=bool)
+        self.any_well_posed = True
+        masks = support_mask(self.points, centres[ok], radii[ok], self.tol)
+        counts = masks.sum(axis=1)
+        self.best_support = max(self.best_support, int(counts.max()))
+        strong = masks[counts >= self.threshold]
+        _, first = np.unique(np.packbits(strong, axis=1), axis=0, return_index=True)
+        return np.asarray(strong[np.sort(first)])
+
+    def _settle(self, masks: BoolArray, method: str, trials: int) -> SolveResult:
+        """Accept the first candidate that survives refit, unless a far rival does too.
+
+        Only rivals whose quick algebraic waypoint is far from the accepted one are
+        refitted, so an unattacked solve refits once.
+        """
+        quick = _batched_kasa_waypoints(self.points, masks, self.unit)
+        accepted: _Accepted | None = None
+        for i, mask in enumerate(masks):
+            if accepted is not None and not self._far(quick[i], accepted.waypoint):
+                continue
+            candidate = self._refit(mask)
+            if candidate is None:
+                continue
+            if accepted is None:
+                accepted = candidate
+            elif self._far(candidate.waypoint, accepted.waypoint):
+                return NoDecision(NoDecisionReason.AMBIGUOUS, self.best_support, method, trials)
+        if accepted is None:
+            return self._no_decision(method, trials)
+        return accepted.solution(self.points, self.origin, method, trials)
+
+    def _refit(self, mask: BoolArray) -> _Accepted | None:
+        """Refit on the inliers and recount until the inlier set settles."""
+        accepted = None
+        for _ in range(REFIT_ROUNDS):
+            sphere = fit_least_squares(self.points[mask])
+            if sphere is None:
+                return None
+            new_mask = np.abs(sphere.residuals(self.points)) <= self.tol
+            support = int(new_mask.sum())
+            self.best_support = max(self.best_support, support)
+            if support < self.threshold:
+                return None
+            settled = np.array_equal(new_mask, mask)
+            mask = new_mask  # the inliers of `sphere`, which reach the threshold
+            accepted = _Accepted(sphere, mask, sphere.waypoint(self.unit))
+            if settled:
+                break
+        return accepted
+
+    def _far(self, a: FloatArray, b: FloatArray) -> bool:
+        return not bool(np.linalg.norm(a - b) <= self.ambiguity_m)  # NaN counts as far
+
+    def _no_decision(self, method: str, trials: int) -> NoDecision:
+        reason = NoDecisionReason.NOT_ENOUGH_SUPPORT
+        if not self.any_well_posed:
+            reason = NoDecisionReason.DEGENERATE
+        return NoDecision(reason, self.best_support, method, trials)
+
+
+@functools.lru_cache(maxsize=64)
+def _all_subsets(m: int, k: int) -> IntArray:
+    index = np.fromiter(
+        (i for combo in combinations(range(m), k) for i in combo),
+        dtype=np.intp,
+        count=math.comb(m, k) * k,
+    )
+    index.setflags(write=False)
+    return index.reshape(-1, k)
+
+
+def _batched_kasa_waypoints(points: FloatArray, masks: BoolArray, unit: FloatArray) -> FloatArray:
+    """Algebraic (Kåsa) waypoint of every mask at once; NaN where ill-posed."""
+    mean = points.mean(axis=0)
+    scale = float(np.abs(points - mean).max()) or 1.0
+    local = (points - mean) / scale
+    design = np.hstack([2.0 * local, np.ones((len(local), 1))])
+    target = np.einsum("ij,ij->i", local, local)
+    weights = masks.astype(np.float64)
+    normal = np.einsum("kj,ja,jb->kab", weights, design, design)
+    rhs = np.einsum("kj,ja,j->ka", weights, design, target)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = np.abs(np.linalg.det(normal)) > 1e-12
+        safe = np.where(ok[:, None, None], normal, np.eye(normal.shape[1]))
+        sol = np.linalg.solve(safe, rhs[..., None])[..., 0]
+        centre = sol[:, :-1]
+        radius = np.sqrt(sol[:, -1] + np.einsum("ka,ka->k", centre, centre))
+    waypoint = mean + scale * (centre + radius[:, None] * unit)
+    return np.where(ok[:, None], waypoint, np.nan)
+
+
+@dataclass(frozen=True)
+class _Accepted:
+    sphere: Sphere
+    mask: BoolArray
+    waypoint: FloatArray
+
+    def rms(self, points: FloatArray) -> float:
+        return float(np.sqrt(np.mean(self.sphere.residuals(points[self.mask]) ** 2)))
+
+    def solution(
+        self, points: FloatArray, origin: FloatArray, method: str, trials: int
+    ) -> Solution:
+        inliers = tuple(int(i) for i in np.flatnonzero(self.mask))
+        outliers = tuple(int(i) for i in np.flatnonzero(~self.mask))
+        sphere = Sphere(self.sphere.centre + origin, self.sphere.radius)
+        waypoint = self.waypoint + origin
+        return Solution(sphere, waypoint, inliers, outliers, self.rms(points), method, trials)
+
+
+def _validated(
+    points_m: npt.ArrayLike, direction: npt.ArrayLike, tolerance_m: float, threshold: int
+) -> tuple[FloatArray, FloatArray]:
+    try:
+        points = np.asarray(points_m, dtype=np.float64)
+        unit = np.asarray(direction, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise SolverInputError(f"points and direction must be numeric arrays: {err}") from err
+    if points.ndim != 2 or points.shape[1] not in (2, 3):
+        raise SolverInputError(f"points_m must have shape (m, 2) or (m, 3), got {points.shape}")
+    dim = points.shape[1]
+    if unit.shape != (dim,):
+        raise SolverInputError(f"direction must have shape ({dim},), got {unit.shape}")
+    if not (np.all(np.isfinite(points)) and np.all(np.isfinite(unit))):
+        raise SolverInputError("points and direction must be finite (no NaN or inf)")
+    if abs(float(np.linalg.norm(unit)) - 1.0) > UNIT_TOLERANCE:
+        raise SolverInputError(f"direction must be a unit vector, |v| = {np.linalg.norm(unit)}")
+    if len(points) < dim + 1:
+        raise SolverInputError(f"need at least d + 1 = {dim + 1} points, got {len(points)}")
+    if not (math.isfinite(tolerance_m) and tolerance_m > 0):
+        raise SolverInputError(f"tolerance_m must be positive and finite, got {tolerance_m}")
+    if isinstance(threshold, bool) or not isinstance(threshold, int | np.integer):
+        raise SolverInputError(f"threshold must be an integer, got {threshold!r}")
+    if threshold < dim + 1:
+        raise SolverInputError(f"threshold must be at least d + 1 = {dim + 1}, got {threshold}")
+    return points, unit
