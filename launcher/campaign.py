@@ -32,17 +32,15 @@ at or above c"; x never rises, so passing the test at the last step means passin
 step. The transition matrix is lower-triangular Toeplitz plus an absorbing column, so it is
 applied as a convolution, backwards from the final test, giving every starting n at once.
 
-The Monte Carlo follows the dynamics literally (capped draws of h and z, the quorum tested at
-every step), so it checks those reductions independently of the exact model.
+The Monte Carlo (`launcher.campaign_mc`) follows the dynamics literally (capped draws of h and
+z, the quorum tested at every step), so it checks those reductions independently.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Iterator
 from dataclasses import dataclass
-from statistics import NormalDist
 
 import numpy as np
 import numpy.typing as npt
@@ -59,8 +57,6 @@ TAIL_MASS = 1e-15
 MAX_RATE = 100.0
 MAX_DRONES = 10_000
 MAX_WAYPOINTS = 1_000
-# Trials simulated at once: large enough to amortise numpy calls, small enough for the cache.
-DEFAULT_CHUNK = 1 << 18
 
 
 class Criterion(enum.Enum):
@@ -211,79 +207,3 @@ def success_curve(
     threshold, weight = _threshold_and_weight(criterion, quorum)
     pmf, tail = step_loss_pmf(attack, weight, max_drones)
     return clamped_walk_success(pmf, tail, threshold, waypoints, max_drones)
-
-
-# ---------------------------------------------------------------------------- Monte Carlo
-
-
-def simulate_missions(
-    attack: Attack,
-    quorum: Quorum,
-    *,
-    waypoints: int,
-    drones: int,
-    trials: int,
-    rng: np.random.Generator,
-    chunk: int = DEFAULT_CHUNK,
-) -> dict[Criterion, int]:
-    """Fly `trials` missions of `drones` drones; count the successes under every criterion."""
-    successes = dict.fromkeys(Criterion, 0)
-    for size in _chunk_sizes(trials, chunk):
-        outcome = _simulate_chunk(
-            attack, quorum, waypoints=waypoints, drones=drones, size=size, rng=rng
-        )
-        for criterion, passed in outcome.items():
-            successes[criterion] += int(np.count_nonzero(passed))
-    return successes
-
-
-def _chunk_sizes(total: int, chunk: int) -> Iterator[int]:
-    full, rest = divmod(total, chunk)
-    yield from [chunk] * full
-    if rest:
-        yield rest
-
-
-def _simulate_chunk(
-    attack: Attack,
-    quorum: Quorum,
-    *,
-    waypoints: int,
-    drones: int,
-    size: int,
-    rng: np.random.Generator,
-) -> dict[Criterion, BoolArray]:
-    honest = np.full(size, drones, dtype=np.int64)
-    zombies_total = np.zeros(size, dtype=np.int64)
-    no_liars = np.zeros(size, dtype=np.int64)
-    leave_ok = np.ones(size, dtype=np.bool_)
-    stay_ok = np.ones(size, dtype=np.bool_)
-    for _ in range(waypoints):
-        zombies = np.minimum(rng.poisson(attack.zombie_rate, size), honest)
-        honest -= zombies
-        honest -= np.minimum(rng.poisson(attack.capture_rate * zombies), honest)
-        zombies_total += zombies
-        leave_ok &= quorum.decides(honest, no_liars)
-        stay_ok &= quorum.decides(honest + zombies_total, zombies_total)
-    return {
-        Criterion.PAPER: honest >= 1,
-        Criterion.PROTOCOL_LEAVE: leave_ok,
-        Criterion.PROTOCOL_STAY: stay_ok,
-    }
-
-
-def wilson_interval(
-    successes: IntArray, trials: int, confidence: float = 0.95
-) -> tuple[FloatArray, FloatArray]:
-    """Wilson score interval for binomial proportions (element-wise), as (lower, upper)."""
-    if trials < 1 or not 0.0 < confidence < 1.0:
-        raise ConfigError(f"need trials >= 1 and 0 < confidence < 1, got {trials}, {confidence}")
-    z = NormalDist().inv_cdf(0.5 + confidence / 2.0)
-    rate = np.asarray(successes, dtype=np.float64) / trials
-    denominator = 1.0 + z * z / trials
-    centre = (rate + z * z / (2.0 * trials)) / denominator
-    half = z * np.sqrt(rate * (1.0 - rate) / trials + z * z / (4.0 * trials**2)) / denominator
-    # At 0 or `trials` successes the bound is exactly 0 or 1; rounding would leave ~1e-17.
-    lower = np.where(rate <= 0.0, 0.0, np.clip(centre - half, 0.0, 1.0))
-    upper = np.where(rate >= 1.0, 1.0, np.clip(centre + half, 0.0, 1.0))
-    return lower, upper

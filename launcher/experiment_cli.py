@@ -33,10 +33,9 @@ from launcher.campaign import (
     Criterion,
     IntArray,
     Quorum,
-    simulate_missions,
     success_curve,
-    wilson_interval,
 )
+from launcher.campaign_mc import simulate_missions, wilson_interval
 from launcher.campaign_report import Series, plot_campaign, write_csv, write_json
 from swarmd.errors import ConfigError
 

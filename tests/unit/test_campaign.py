@@ -17,14 +17,14 @@ from launcher import cli
 from launcher.campaign import (
     Attack,
     Criterion,
+    FloatArray,
     Quorum,
     poisson_pmf,
-    simulate_missions,
     step_loss_pmf,
     success_curve,
-    wilson_interval,
     zombie_pmf,
 )
+from launcher.campaign_mc import WaypointSampler, simulate_missions, wilson_interval
 from swarmd.errors import ConfigError
 
 FIG9 = [Attack(1, 1), Attack(1, 5), Attack(2, 5), Attack(2, 10)]
@@ -215,6 +215,42 @@ def test_bad_rates_are_rejected(rates: tuple[float, float]) -> None:
 
 
 # ---------------------------------------------------------------------------- Monte Carlo
+
+
+def _cell_probabilities(sampler: WaypointSampler) -> FloatArray:
+    return np.diff(sampler.cdf_bits.astype(np.float64), prepend=0.0) / 2.0**64
+
+
+def test_sampler_cells_are_the_joint_poisson_with_tails_lumped_at_the_cap() -> None:
+    sampler = WaypointSampler.build(Attack(2, 1), cap=3)
+    pairs = zip(sampler.zombies.tolist(), sampler.captives.tolist(), strict=True)
+    cells = dict(zip(pairs, _cell_probabilities(sampler), strict=True))
+    p_z = [math.exp(-2) * 2**z / math.factorial(z) for z in range(3)]
+    assert cells[(0, 0)] == pytest.approx(p_z[0])
+    assert cells[(1, 1)] == pytest.approx(p_z[1] * math.exp(-1))
+    assert cells[(1, 3)] == pytest.approx(p_z[1] * (1 - math.exp(-1) * (1 + 1 + 1 / 2)))
+    assert cells[(3, 0)] + cells[(3, 1)] + cells[(3, 2)] + cells[(3, 3)] == pytest.approx(
+        1 - sum(p_z)
+    )
+    assert max(sampler.zombies) == 3 and max(sampler.captives) == 3
+
+
+def test_sampler_draws_have_the_poisson_moments() -> None:
+    sampler = WaypointSampler.build(Attack(1.5, 4), cap=1000)
+    zombies, captives = sampler.draw(np.random.default_rng(11), 400_000)
+    assert zombies.mean() == pytest.approx(1.5, abs=5 * math.sqrt(1.5 / 400_000))
+    assert zombies.var() == pytest.approx(1.5, rel=0.02)
+    # Compound Poisson: E[C] = λ1 λ2 and Var[C] = λ1 λ2 (1 + λ2).
+    assert captives.mean() == pytest.approx(6.0, abs=5 * math.sqrt(30 / 400_000))
+    assert captives.var() == pytest.approx(30.0, rel=0.03)
+    assert np.mean(zombies == 0) == pytest.approx(math.exp(-1.5), abs=0.003)
+
+
+def test_sampler_without_zombies_draws_nothing() -> None:
+    zombies, captives = WaypointSampler.build(Attack(0, 7), cap=50).draw(
+        np.random.default_rng(1), 999
+    )
+    assert not zombies.any() and not captives.any()
 
 
 def test_wilson_interval_known_values() -> None:
