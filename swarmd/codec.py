@@ -1,0 +1,342 @@
+"""The wire format: every `Message` as a signed, versioned, size-capped msgpack envelope.
+
+Theory of operation
+-------------------
+An envelope is one msgpack array::
+
+    [version, mission_id, step, attempt, phase, sender, body, signature]
+
+`signature` is the sender's Ed25519 signature over the msgpack encoding of the first seven
+items, so it binds mission, step, attempt, phase, sender and body together: a message cannot
+be replayed into another mission, step, attempt or phase, nor re-attributed. `body` is a map
+with short fixed keys per phase (`codec_fields.SCHEMAS`); floats are float64, ids are ints,
+bytes are bin.
+
+`Decoder.decode` is strict and runs the cheap checks before the costly one, and looks at the
+body only once the signature holds:
+
+1. the raw length against the cap, before msgpack sees a byte;
+2. msgpack with tight limits and no ext types;
+3. the header: version first (so a later version may change everything after it), mission,
+   counters, phase, roster membership, signature length;
+4. canonical form: the bytes must be exactly what `encode` writes for these items. One
+   message then has exactly one byte string, so a relay cannot re-encode an envelope into a
+   different one (which would change its `envelope_digest` in `Decide.seen`), and two
+   distinct valid envelopes are two distinct statements signed by the sender;
+5. the signature, against the claimed sender's manifest key;
+6. the body, against the phase's schema and the mission's dimension and roster.
+
+Until step 5 passes the sender id is only a claim that anyone can forge, so rejections up to
+there carry `sender=None`: blaming the claimed id would let an outsider get honest drones
+struck. From step 6 on the sender has signed the bad body itself.
+
+The codec knows no "current step": the protocol core rejects stale and future steps.
+
+Size caps: `MAX_ENVELOPE_BYTES` = 8704 for any envelope, checked before msgpack sees a byte,
+and `MAX_MESSAGE_BYTES` = 4096 for any envelope but an Evidence, checked as soon as the phase
+is known. The largest non-evidence message, a 3-D Decide for `MAX_DRONES` = 256 drones (every
+id an inlier or outlier and in `seen`, a 64-byte mission id, counters at their maximum), is
+3,777 bytes; an Evidence carrying two 4096-byte envelopes is 8,352 bytes (both asserted in the
+tests). Keeping every other message under the inner cap means that anything a drone can get
+accepted can also be quoted back as evidence against it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from operator import index
+from typing import NamedTuple, cast
+
+import msgpack
+
+from swarmd.codec_fields import (
+    LOCAL_RULES,
+    MAX_COORD_M,
+    MAX_COUNTER,
+    MAX_DRONES,
+    MAX_MESSAGE_BYTES,
+    MAX_TEXT_BYTES,
+    SCHEMAS,
+    Body,
+    Reason,
+    Reject,
+    Rules,
+    blob,
+    int_in,
+    reject,
+    text,
+    wire_body,
+)
+from swarmd.core.messages import NONCE_BYTES, DroneId, Evidence, Header, Message, Phase, phase_of
+from swarmd.crypto import SIGNATURE_BYTES, Signer, Verifier
+from swarmd.errors import MissionError, PeerMisbehaved
+from swarmd.mission import Manifest
+
+VERSION = 1
+MAX_ENVELOPE_BYTES = 2 * MAX_MESSAGE_BYTES + 512  # an Evidence quoting two full envelopes
+
+
+# --- envelopes -----------------------------------------------------------------------------
+
+
+class _Envelope(NamedTuple):
+    header: Header
+    phase: Phase
+    body: Body
+    signature: bytes
+
+
+def _pack(items: list[object]) -> bytes:
+    # use_bin_type: bytes as bin, str as str. Floats are always float64 (the default).
+    packed: bytes = msgpack.packb(items, use_bin_type=True)
+    return packed
+
+
+def _refuse_ext(code: int, data: bytes) -> object:
+    raise ValueError("ext types are not part of the format")
+
+
+def _unpack(raw: bytes) -> object:
+    if len(raw) > MAX_ENVELOPE_BYTES:
+        reject(Reason.OVERSIZED)
+    try:
+        return msgpack.unpackb(
+            raw,
+            raw=False,
+            strict_map_key=True,
+            use_list=True,
+            max_str_len=MAX_TEXT_BYTES,
+            max_bin_len=MAX_MESSAGE_BYTES,
+            max_array_len=MAX_DRONES,
+            max_map_len=8,
+            max_ext_len=0,  # this alone lets a zero-length ext through, hence the hook
+            ext_hook=_refuse_ext,
+        )
+    except Exception:
+        # msgpack signals hostile input with many types (ValueError, TypeError, StackError,
+        # ExtraData, UnicodeDecodeError, ...). To a receiver they all mean one thing.
+        raise Reject(Reason.MALFORMED) from None
+
+
+def _parse_header(items: object, mission_id: str | None, roster: int) -> _Envelope:
+    """The envelope's header fields, checked; `mission_id=None` skips the mission check."""
+    if type(items) is not list or not items:
+        reject(Reason.MALFORMED)
+    if type(items[0]) is not int or items[0] != VERSION:
+        reject(Reason.BAD_VERSION)
+    if len(items) != 8:
+        reject(Reason.MALFORMED)
+    _, mission, step, attempt, phase, sender, body, signature = items
+    mission_text = text(mission)
+    if mission_id is not None and mission_text != mission_id:
+        reject(Reason.WRONG_MISSION)
+    counters = int_in(step, 0, MAX_COUNTER), int_in(attempt, 0, MAX_COUNTER)
+    if type(sender) is not int:
+        reject(Reason.WRONG_TYPE)
+    if not 0 <= sender < roster:
+        reject(Reason.UNKNOWN_SENDER)
+    if type(body) is not dict:
+        reject(Reason.WRONG_TYPE)
+    header = Header(mission_text, *counters, DroneId(sender))
+    return _Envelope(header, _phase(phase), body, blob(signature, (SIGNATURE_BYTES,)))
+
+
+def _phase(value: object) -> Phase:
+    if type(value) is not int:
+        reject(Reason.WRONG_TYPE)
+    try:
+        return Phase(value)
+    except ValueError:
+        raise Reject(Reason.UNKNOWN_PHASE) from None
+
+
+def _parse_body(envelope: _Envelope, rules: Rules) -> Message:
+    schema = SCHEMAS[envelope.phase]
+    if tuple(envelope.body) != schema.keys:
+        reject(Reason.BAD_KEYS)
+    return schema.build(envelope.header, envelope.body, rules)
+
+
+def _check_size(size: int, phase: Phase) -> None:
+    if size > (MAX_ENVELOPE_BYTES if phase is Phase.EVIDENCE else MAX_MESSAGE_BYTES):
+        reject(Reason.OVERSIZED)
+
+
+def encode(message: Message, signer: Signer) -> bytes:
+    """The signed envelope of `message`; `signer` must hold the key of `message`'s sender.
+
+    Raises ValueError (our bug, not a peer's) if the message is one no decoder would
+    accept for any mission: out-of-range counters or ids, non-finite or out-of-range
+    coordinates, wrong byte lengths, duplicate ids, text too long, or oversized.
+    Encoding is deterministic, so re-encoding a message gives the same bytes.
+    """
+    h, phase = message.header, phase_of(message)
+    # operator.index, not int(): numpy integers pass, a float step is our bug and raises.
+    items: list[object] = [VERSION, h.mission_id, index(h.step), index(h.attempt), int(phase)]
+    items += [index(h.sender), wire_body(message)]
+    signature = signer.sign(_pack(items))
+    envelope = _pack([*items, signature])
+    try:
+        _parse_body(_parse_header([*items, signature], None, MAX_DRONES), LOCAL_RULES)
+        _check_size(len(envelope), phase)
+    except Reject as err:
+        raise ValueError(f"cannot encode {type(message).__name__}: {err.reason}") from None
+    return envelope
+
+
+class Decoder:
+    """Strict decoding and verification of envelopes for one mission.
+
+    Built from the mission id, its dimension, the drones' public keys (hex, indexed by
+    drone id; their Verifiers are built once here) and whether commit-reveal is on
+    (which fixes the Reveal nonce length: NONCE_BYTES, or empty in plain mode).
+    """
+
+    def __init__(
+        self, mission_id: str, dim: int, drone_keys: Sequence[str], *, commit_reveal: bool
+    ) -> None:
+        _check_mission(mission_id, dim, len(drone_keys))
+        self.mission_id = mission_id
+        self.dim = dim
+        self._verifiers = tuple(Verifier.from_hex(key) for key in drone_keys)
+        nonce = NONCE_BYTES if commit_reveal else 0
+        self._rules = Rules(dims=(dim,), roster=len(drone_keys), nonce_sizes=(nonce,))
+
+    @classmethod
+    def from_manifest(cls, manifest: Manifest) -> Decoder:
+        """The decoder for `manifest`'s mission."""
+        return cls(
+            manifest.mission_id,
+            manifest.dim,
+            manifest.drone_keys,
+            commit_reveal=manifest.commit_reveal,
+        )
+
+    @property
+    def roster(self) -> int:
+        """Number of drones in the manifest; valid ids are 0 .. roster - 1."""
+        return self._rules.roster
+
+    def decode(self, raw: bytes) -> Message:
+        """The verified message in `raw`.
+
+        Raises PeerMisbehaved(sender, reason) and nothing else, whatever the bytes;
+        `sender` is None unless the signature verified (see the module docstring).
+        """
+        try:
+            envelope = self._authenticate(raw)
+        except Reject as err:
+            raise PeerMisbehaved(None, err.reason) from None
+        try:
+            return _parse_body(envelope, self._rules)
+        except Reject as err:
+            raise PeerMisbehaved(envelope.header.sender, err.reason) from None
+
+    def _authenticate(self, raw: bytes) -> _Envelope:
+        items = _unpack(raw)
+        envelope = _parse_header(items, self.mission_id, self._rules.roster)
+        _check_size(len(raw), envelope.phase)
+        # Canonical: raw is byte for byte what `encode` would write for these items.
+        items = cast(list[object], items)
+        if _pack(items) != raw:
+            reject(Reason.NON_CANONICAL)
+        verifier = self._verifiers[envelope.header.sender]
+        if not verifier.verify(envelope.signature, _pack(items[:7])):
+            reject(Reason.BAD_SIGNATURE)
+        return envelope
+
+
+def _check_mission(mission_id: str, dim: int, drones: int) -> None:
+    try:
+        text(mission_id)
+    except Reject:
+        raise MissionError(
+            f"mission id must be printable, at most {MAX_TEXT_BYTES} bytes"
+        ) from None
+    if dim not in LOCAL_RULES.dims:
+        raise MissionError(f"the wire format supports dim 2 or 3, not {dim}")
+    if not 1 <= drones <= MAX_DRONES:
+        raise MissionError(f"the wire format supports 1 to {MAX_DRONES} drones, not {drones}")
+
+
+# --- evidence ------------------------------------------------------------------------------
+
+
+def open_notice(evidence: Evidence, decoder: Decoder) -> Message:
+    """The accused's message quoted by a one-envelope Evidence (a conflict notice).
+
+    Raises PeerMisbehaved(evidence sender, reason) unless the envelope decodes and
+    verifies and was sent by the accused, and ValueError if the evidence holds two
+    envelopes (dispatch on `len(evidence.envelopes)`).
+    """
+    if len(evidence.envelopes) != 1:
+        raise ValueError("a conflict notice carries exactly one envelope")
+    return _open(evidence, evidence.envelopes[0], decoder)
+
+
+def open_proof(evidence: Evidence, decoder: Decoder) -> tuple[Message, Message]:
+    """The two conflicting messages of an equivocation proof.
+
+    The proof holds when both envelopes decode and verify, both come from the accused,
+    both are for the same (step, attempt, phase), and they are different envelopes.
+    Byte difference is the right test: encoding is canonical and Ed25519 signing is
+    deterministic, so an honest drone's resend is byte-identical, and only the holder
+    of the key can make a second valid envelope. Evidence itself is never the subject
+    of a proof, because an honest drone may publish several in one step.
+
+    Raises PeerMisbehaved(evidence sender, reason) if the proof does not hold, and
+    ValueError unless the evidence holds exactly two envelopes.
+    """
+    if len(evidence.envelopes) != 2:
+        raise ValueError("an equivocation proof carries exactly two envelopes")
+    first, second = (_open(evidence, e, decoder) for e in evidence.envelopes)
+    same_slot = _slot(first) == _slot(second)
+    if not same_slot or evidence.envelopes[0] == evidence.envelopes[1]:
+        raise PeerMisbehaved(evidence.header.sender, Reason.EVIDENCE_NOT_CONFLICT)
+    return first, second
+
+
+def verify_equivocation(evidence: Evidence, decoder: Decoder) -> bool:
+    """Whether `evidence` proves that its accused equivocated (see `open_proof`)."""
+    if len(evidence.envelopes) != 2:
+        return False
+    try:
+        open_proof(evidence, decoder)
+    except PeerMisbehaved:
+        return False
+    return True
+
+
+def _open(evidence: Evidence, envelope: bytes, decoder: Decoder) -> Message:
+    # Failures are the evidence sender's: it quoted something that does not hold up.
+    sender = evidence.header.sender
+    try:
+        message = decoder.decode(envelope)
+    except PeerMisbehaved:
+        raise PeerMisbehaved(sender, Reason.EVIDENCE_INVALID) from None
+    if message.header.sender != evidence.accused:
+        raise PeerMisbehaved(sender, Reason.EVIDENCE_NOT_ACCUSED)
+    if isinstance(message, Evidence):
+        raise PeerMisbehaved(sender, Reason.EVIDENCE_NESTED)
+    return message
+
+
+def _slot(message: Message) -> tuple[int, int, Phase]:
+    return message.header.step, message.header.attempt, phase_of(message)
+
+
+__all__ = [
+    "MAX_COORD_M",
+    "MAX_COUNTER",
+    "MAX_DRONES",
+    "MAX_ENVELOPE_BYTES",
+    "MAX_MESSAGE_BYTES",
+    "MAX_TEXT_BYTES",
+    "VERSION",
+    "Decoder",
+    "Reason",
+    "encode",
+    "open_notice",
+    "open_proof",
+    "verify_equivocation",
+]

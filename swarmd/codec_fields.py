@@ -1,0 +1,253 @@
+"""Field checks and per-phase body schemas for `swarmd.codec` (see its docstring).
+
+Every check raises `Reject(reason)`; the codec's public entry points turn that into
+`PeerMisbehaved` (input from a peer) or `ValueError` (a message we were about to send).
+Nothing here is public API outside the codec; `Reason` is re-exported by `swarmd.codec`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable, Container, Sequence
+from dataclasses import dataclass
+from operator import index
+from typing import NamedTuple, NoReturn, assert_never, cast
+
+from swarmd.core.messages import (
+    DIGEST_BYTES,
+    NONCE_BYTES,
+    SEEN_DIGEST_BYTES,
+    Abstain,
+    Commit,
+    Decide,
+    DroneId,
+    Evidence,
+    Header,
+    Message,
+    Phase,
+    Reveal,
+    Withdraw,
+)
+
+MAX_DRONES = 256
+MAX_MESSAGE_BYTES = 4096  # any envelope but an Evidence (see swarmd.codec)
+MAX_TEXT_BYTES = 64  # mission ids and withdraw/abstain reasons
+MAX_COUNTER = 2**32 - 1  # steps and attempts; far above any mission, far below int64
+MAX_COORD_M = 1e7  # |ENU coordinate|; beyond this a point is nonsense and squares overflow
+
+
+class Reason(enum.StrEnum):
+    """Why input was rejected (`PeerMisbehaved.reason`): one stable string per cause."""
+
+    OVERSIZED = "oversized"  # longer than the cap for its kind
+    MALFORMED = "malformed"  # not msgpack within the limits, or not an 8-item envelope
+    BAD_VERSION = "bad_version"  # first item is not the integer VERSION
+    WRONG_MISSION = "wrong_mission"
+    UNKNOWN_PHASE = "unknown_phase"
+    UNKNOWN_SENDER = "unknown_sender"  # sender id outside the manifest roster
+    NON_CANONICAL = "non_canonical"  # valid msgpack, but not the bytes `encode` writes
+    BAD_SIGNATURE = "bad_signature"
+    WRONG_TYPE = "wrong_type"  # e.g. a bool or float where an int belongs
+    BAD_KEYS = "bad_keys"  # body keys missing, unknown, extra or out of order
+    WRONG_DIMENSION = "wrong_dimension"
+    NON_FINITE = "non_finite"
+    BAD_FIELD = "bad_field"  # right type, bad value: length, range, duplicate, roster
+    EVIDENCE_INVALID = "evidence_invalid"  # an enclosed envelope does not decode and verify
+    EVIDENCE_NOT_ACCUSED = "evidence_not_accused"  # an enclosed sender is not the accused
+    EVIDENCE_NESTED = "evidence_nested"  # an enclosed envelope is itself Evidence
+    EVIDENCE_NOT_CONFLICT = "evidence_not_conflict"  # not one slot, or the same envelope
+
+
+class Reject(Exception):  # noqa: N818 - a signal inside the codec, never escapes it
+    """A check failed. The public entry points turn it into PeerMisbehaved or ValueError."""
+
+    def __init__(self, reason: Reason) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+def reject(reason: Reason) -> NoReturn:
+    raise Reject(reason)
+
+
+# --- scalar checks -------------------------------------------------------------------------
+# `type(x) is int`, never isinstance: msgpack true/false arrive as bool, and bool is an int.
+
+
+def int_in(value: object, low: int, high: int) -> int:
+    if type(value) is not int:
+        reject(Reason.WRONG_TYPE)
+    if not low <= value <= high:
+        reject(Reason.BAD_FIELD)
+    return value
+
+
+def as_list(value: object) -> list[object]:
+    if type(value) is not list:
+        reject(Reason.WRONG_TYPE)
+    return value
+
+
+def blob(value: object, sizes: Container[int]) -> bytes:
+    if type(value) is not bytes:
+        reject(Reason.WRONG_TYPE)
+    if len(value) not in sizes:
+        reject(Reason.BAD_FIELD)
+    return value
+
+
+def text(value: object) -> str:
+    if type(value) is not str:
+        reject(Reason.WRONG_TYPE)
+    # Printable only: these strings end up in logs and tables, so no control characters.
+    if len(value.encode()) > MAX_TEXT_BYTES or not value.isprintable():
+        reject(Reason.BAD_FIELD)
+    return value
+
+
+def distinct(values: Sequence[object]) -> None:
+    if len(set(values)) != len(values):
+        reject(Reason.BAD_FIELD)
+
+
+@dataclass(frozen=True)
+class Rules:
+    """What the body checks need to know about the mission."""
+
+    dims: tuple[int, ...]  # allowed vector lengths
+    roster: int  # drone ids are 0 .. roster - 1
+    nonce_sizes: tuple[int, ...]
+
+    def vector(self, value: object) -> tuple[float, ...]:
+        items = as_list(value)
+        if len(items) not in self.dims:
+            reject(Reason.WRONG_DIMENSION)
+        if any(type(x) is not float for x in items):
+            reject(Reason.WRONG_TYPE)
+        floats = cast(list[float], items)
+        if not all(math.isfinite(x) for x in floats):
+            reject(Reason.NON_FINITE)
+        if any(abs(x) > MAX_COORD_M for x in floats):
+            reject(Reason.BAD_FIELD)
+        return tuple(floats)
+
+    def drone(self, value: object) -> DroneId:
+        return DroneId(int_in(value, 0, self.roster - 1))
+
+    def drones(self, value: object) -> tuple[DroneId, ...]:
+        # Whole-list checks rather than `drone` per item: a Decide carries two id lists
+        # and this keeps decoding one cheap next to the signature check.
+        ids = self._ids(as_list(value))
+        distinct(ids)
+        return ids
+
+    def seen(self, value: object) -> tuple[tuple[DroneId, bytes], ...]:
+        pairs = as_list(value)
+        if any(type(p) is not list for p in pairs):
+            reject(Reason.WRONG_TYPE)
+        lists = cast(list[list[object]], pairs)
+        if any(len(p) != 2 for p in lists):
+            reject(Reason.BAD_FIELD)
+        ids = self._ids([p[0] for p in lists])
+        distinct(ids)
+        digests = [p[1] for p in lists]
+        if any(type(d) is not bytes for d in digests):
+            reject(Reason.WRONG_TYPE)
+        if any(len(cast(bytes, d)) != SEEN_DIGEST_BYTES for d in digests):
+            reject(Reason.BAD_FIELD)
+        return tuple(zip(ids, cast(list[bytes], digests), strict=True))
+
+    def _ids(self, values: list[object]) -> tuple[DroneId, ...]:
+        if any(type(x) is not int for x in values):
+            reject(Reason.WRONG_TYPE)
+        ints = cast(list[int], values)
+        if ints and not (min(ints) >= 0 and max(ints) < self.roster):
+            reject(Reason.BAD_FIELD)
+        return cast(tuple[DroneId, ...], tuple(ints))
+
+
+# What `encode` can check without a manifest: any supported dimension, the largest roster.
+LOCAL_RULES = Rules(dims=(2, 3), roster=MAX_DRONES, nonce_sizes=(0, NONCE_BYTES))
+
+# --- bodies --------------------------------------------------------------------------------
+
+Body = dict[str, object]
+
+
+def _commit(header: Header, body: Body, rules: Rules) -> Commit:
+    return Commit(header, blob(body["h"], (DIGEST_BYTES,)))
+
+
+def _reveal(header: Header, body: Body, rules: Rules) -> Reveal:
+    return Reveal(header, rules.vector(body["p"]), blob(body["n"], rules.nonce_sizes))
+
+
+def _withdraw(header: Header, body: Body, rules: Rules) -> Withdraw:
+    return Withdraw(header, text(body["r"]))
+
+
+def _decide(header: Header, body: Body, rules: Rules) -> Decide:
+    waypoint = rules.vector(body["q"])
+    inliers, outliers = rules.drones(body["i"]), rules.drones(body["o"])
+    if set(inliers) & set(outliers):
+        reject(Reason.BAD_FIELD)
+    return Decide(header, waypoint, inliers, outliers, rules.seen(body["s"]))
+
+
+def _abstain(header: Header, body: Body, rules: Rules) -> Abstain:
+    return Abstain(header, text(body["r"]))
+
+
+def _evidence(header: Header, body: Body, rules: Rules) -> Evidence:
+    accused = rules.drone(body["a"])
+    quoted = as_list(body["e"])
+    if len(quoted) not in (1, 2):
+        reject(Reason.BAD_FIELD)
+    envelopes = tuple(blob(e, range(1, MAX_MESSAGE_BYTES + 1)) for e in quoted)
+    distinct(envelopes)
+    # The envelopes are verified on demand (`open_notice`, `open_proof`), not here: most
+    # receivers only relay or count evidence, and each check costs two signature checks.
+    return Evidence(header, accused, envelopes)
+
+
+class Schema(NamedTuple):
+    keys: tuple[str, ...]  # in wire order; `encode` writes them in exactly this order
+    build: Callable[[Header, Body, Rules], Message]
+
+
+SCHEMAS: dict[Phase, Schema] = {
+    Phase.COMMIT: Schema(("h",), _commit),
+    Phase.REVEAL: Schema(("p", "n"), _reveal),
+    Phase.WITHDRAW: Schema(("r",), _withdraw),
+    Phase.DECIDE: Schema(("q", "i", "o", "s"), _decide),
+    Phase.ABSTAIN: Schema(("r",), _abstain),
+    Phase.EVIDENCE: Schema(("a", "e"), _evidence),
+}
+
+
+def wire_body(message: Message) -> Body:
+    """The body map of `message`, keys in `SCHEMAS` order."""
+    # index()/float()/bytes(): numpy scalars and bytearrays pack as msgpack ints/floats/bin.
+    match message:
+        case Commit():
+            return {"h": bytes(message.digest)}
+        case Reveal():
+            return {"p": _floats(message.pos_enu_m), "n": bytes(message.nonce)}
+        case Withdraw() | Abstain():
+            return {"r": message.reason}
+        case Decide():
+            return {
+                "q": _floats(message.waypoint_enu_m),
+                "i": [index(d) for d in message.inliers],
+                "o": [index(d) for d in message.outliers],
+                "s": [[index(d), bytes(digest)] for d, digest in message.seen],
+            }
+        case Evidence():
+            return {"a": index(message.accused), "e": [bytes(e) for e in message.envelopes]}
+        case _:
+            assert_never(message)
+
+
+def _floats(vector: Sequence[float]) -> list[float]:
+    return [float(x) for x in vector]
