@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import runpy
 from dataclasses import replace
+from pathlib import Path
 from typing import cast
 
 import numpy as np
@@ -11,7 +13,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from benchmarks.codec import main as benchmark_main
 from swarmd.codec import (
     MAX_COORD_M,
     MAX_COUNTER,
@@ -179,7 +180,9 @@ def test_encode_refuses_what_no_decoder_accepts(message: Message) -> None:
 
 
 def test_benchmark_prints_its_figures(capsys: pytest.CaptureFixture[str]) -> None:
-    assert benchmark_main(["--drones", "11", "--repeat", "1"]) == 0
+    # Loaded by path: `benchmarks/` need not be a package for the script to be checked.
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "codec.py"
+    assert runpy.run_path(str(script))["main"](["--drones", "11", "--repeat", "1"]) == 0
     figures = json.loads(capsys.readouterr().out)["messages"]
     assert set(figures) == {"reveal", "decide"}
     assert all(f["bytes"] > 0 and f["decode_verify_us"] > 0 for f in figures.values())
