@@ -278,9 +278,11 @@ def run_campaign(args: argparse.Namespace) -> int:
         task = progress.add_task("Monte Carlo", total=points)
         series = campaign_series(request, lambda: progress.advance(task))
     request.out.mkdir(parents=True, exist_ok=True)
+    quorum = request.quorum
     title = (
-        f"Fig. 9 campaign: K = {request.waypoints} waypoints, {request.trials} missions per point,"
-        f" d = {request.quorum.dim}, m* = {request.quorum.m_star}, slack = {request.quorum.slack}"
+        f"Fig. 9 campaign, K = {request.waypoints} waypoints, d = {quorum.dim},"
+        f" m* = {quorum.m_star}, slack = {quorum.slack}. Lines: exact model; points:"
+        f" {request.trials:,} missions each, {request.confidence:.0%} Wilson intervals"
     )
     plot_campaign(series, request.out / "campaign.png", title=title)
     write_csv(series, request.out / "campaign.csv")
