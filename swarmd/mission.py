@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Literal, TypeVar
 
 from swarmd.config import from_mapping, load_file, to_mapping
+from swarmd.core.params import ProtocolParams
 from swarmd.crypto import Signer, Verifier
 from swarmd.errors import ConfigError, MissionError
 
@@ -42,6 +43,7 @@ class Timing:
     measure_window_s: float = 1.0
     commit_timeout_s: float = 30.0
     reveal_timeout_s: float = 5.0
+    reveal_delay_s: float = 0.2  # after freezing, so our commitment reaches everyone first
     decide_timeout_s: float = 5.0
     fly_timeout_s: float = 300.0
     retry_hold_s: float = 2.0
@@ -96,16 +98,9 @@ class Manifest:
         unsigned = replace(self, authority_key=authority.public_hex, signature="")
         return replace(unsigned, signature=authority.sign(unsigned.signed_bytes()).hex())
 
-    def fault_budget_for(self, live_members: int, m_star: int) -> int:
-        """f_s for a step: fixed, or derived from the live roster (DESIGN §4.5)."""
-        if self.fault_mode == "fixed":
-            return self.fault_budget
-        return max(0, (live_members - m_star - 1 - self.slack) // 2)
-
     def threshold_for(self, live_members: int, step: int) -> int:
         """T_s = f_s + m*_s + 1: support a decision needs at step `step`."""
-        m_star = self.steps[step].m_star
-        return self.fault_budget_for(live_members, m_star) + m_star + 1
+        return protocol_params(self).threshold_at(step, live_members)
 
 
 @dataclass(frozen=True)
@@ -140,6 +135,35 @@ class Truth:
     mission_id: str
     waypoints_enu_m: tuple[tuple[float, ...], ...]
     steps: tuple[TruthStep, ...]
+
+
+def protocol_params(m: Manifest) -> ProtocolParams:
+    """What the pure protocol core needs from the manifest."""
+    t = m.timing
+    return ProtocolParams(
+        mission_id=m.mission_id,
+        drones=m.drones,
+        dim=m.dim,
+        launch_enu_m=m.launch_enu_m,
+        directions=tuple(s.direction for s in m.steps),
+        m_stars=tuple(s.m_star for s in m.steps),
+        tolerance_m=m.tolerance_m,
+        error_bound_m=m.error_bound_m,
+        fault_mode=m.fault_mode,
+        fault_budget=m.fault_budget,
+        slack=m.slack,
+        commit_reveal=m.commit_reveal,
+        arrival_tolerance_m=t.arrival_tolerance_m,
+        measure_window_s=t.measure_window_s,
+        commit_timeout_s=t.commit_timeout_s,
+        reveal_timeout_s=t.reveal_timeout_s,
+        reveal_delay_s=t.reveal_delay_s,
+        decide_timeout_s=t.decide_timeout_s,
+        fly_timeout_s=t.fly_timeout_s,
+        retry_hold_s=t.retry_hold_s,
+        max_retries=t.max_retries,
+        strike_limit=t.strike_limit,
+    )
 
 
 def load_manifest(path: Path) -> Manifest:
@@ -237,5 +261,6 @@ __all__ = [
     "load_clue",
     "load_manifest",
     "load_truth",
+    "protocol_params",
     "validate_manifest",
 ]

@@ -38,7 +38,7 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
 BoolArray = npt.NDArray[np.bool_]
 
-EXHAUSTIVE_LIMIT = 20_000  # max number of (d+1)-subsets searched exhaustively
+EXHAUSTIVE_LIMIT = 2_000  # max number of (d+1)-subsets searched exhaustively
 DEFAULT_CONFIDENCE = 1.0 - 1e-9  # RANSAC: chance of drawing one all-inlier subset
 MAX_RANSAC_TRIALS = 100_000
 UNIT_TOLERANCE = 1e-6
@@ -300,19 +300,19 @@ class _Search:
         refitted, so an unattacked solve refits once.
         """
         quick = _batched_kasa_waypoints(self.points, masks, self.unit)
-        accepted: _Accepted | None = None
-        for i, mask in enumerate(masks):
-            if accepted is not None and not self._far(quick[i], accepted.waypoint):
-                continue
-            candidate = self._refit(mask)
-            if candidate is None:
-                continue
-            if accepted is None:
-                accepted = candidate
-            elif self._far(candidate.waypoint, accepted.waypoint):
-                return NoDecision(NoDecisionReason.AMBIGUOUS, self.best_support, method, trials)
+        accepted, first = None, len(masks)
+        for index, mask in enumerate(masks):
+            accepted = self._refit(mask)
+            if accepted is not None:
+                first = index
+                break
         if accepted is None:
             return self._no_decision(method, trials)
+        distance = np.linalg.norm(quick - accepted.waypoint, axis=1)
+        for j in np.flatnonzero(~(distance <= self.ambiguity_m)):  # NaN counts as far
+            rival = self._refit(masks[j]) if j > first else None
+            if rival is not None and self._far(rival.waypoint, accepted.waypoint):
+                return NoDecision(NoDecisionReason.AMBIGUOUS, self.best_support, method, trials)
         return accepted.solution(self.points, self.origin, method, trials)
 
     def _refit(self, mask: BoolArray) -> _Accepted | None:

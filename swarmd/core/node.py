@@ -1,0 +1,548 @@
+"""One drone's protocol core: a sans-I/O state machine (feed events, collect actions).
+
+Theory of operation
+-------------------
+For each step s (and each retry `attempt` of it) a drone walks these phases:
+
+  FLY      fly to Q_{s-1} + δ_{i,s}. Too slow (fly_timeout_s): withdraw, listen only.
+  MEASURE  average GNSS fixes for measure_window_s. No fix: withdraw, listen only.
+  COMMIT   publish H(p ‖ nonce); collect commitments until every live member has
+           committed or withdrawn, the commit deadline passes, or a reveal is seen.
+           The commit set is then frozen. (Skipped in plain-broadcast mode.)
+  REVEAL   publish (p, nonce) reveal_delay_s after freezing (so that our own
+           commitment reaches every peer before any reveal makes them freeze); accept
+           reveals that match a frozen commitment, until all committers revealed or the
+           reveal deadline passes. In plain mode this is the only collection phase,
+           bounded by the commit deadline, and the reveal goes out at once.
+  DECIDE   solve (swarmd.core.geometry) with threshold T_s = f_s + m*_s + 1.
+           Decided: publish it and wait until T_s matching decisions or the decide
+           deadline. No decision: publish an abstention and, at the deadline, HOLD.
+  HOLD     wait retry_hold_s, then retry the step (attempt + 1); after max_retries
+           failed attempts, ABORT (return to launch). Never follow a guess.
+
+At any point before its own decision, f_s + 1 matching decisions from distinct peers
+let a drone adopt that waypoint (at least one of them is honest).
+
+Evidence: two different signed messages from one sender for the same (step, attempt,
+phase) prove equivocation: the sender is excluded at once and the proof published.
+Decisions list digests of the reveals they used; a mismatch with ours makes us relay
+our copy, so whoever holds the other copy can prove the equivocation. Outliers get
+strikes; strike_limit strikes exclude locally. Bad peer input is counted by reason
+and dropped: it never raises.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarmd.core import events as ev
+from swarmd.core.geometry import Solution, solve
+from swarmd.core.messages import (
+    NONCE_BYTES,
+    Abstain,
+    Commit,
+    Decide,
+    DroneId,
+    Evidence,
+    Header,
+    Message,
+    Reveal,
+    Withdraw,
+    commitment_digest,
+    envelope_digest,
+    phase_of,
+)
+from swarmd.core.messages import Phase as Kind
+from swarmd.core.params import ProtocolParams
+from swarmd.core.round import Round, header
+
+
+class Phase(enum.Enum):
+    FLY = "fly"
+    MEASURE = "measure"
+    COMMIT = "commit"
+    REVEAL = "reveal"
+    DECIDE = "decide"
+    HOLD = "hold"
+    DONE = "done"
+    ABORTED = "aborted"
+
+
+_ADVANCE = {Phase.FLY, Phase.DONE, Phase.ABORTED}  # moving on, finishing or giving up
+TRANSITIONS: dict[Phase, frozenset[Phase]] = {
+    Phase.FLY: frozenset({Phase.MEASURE, Phase.COMMIT, Phase.REVEAL, *_ADVANCE}),
+    Phase.MEASURE: frozenset({Phase.COMMIT, Phase.REVEAL, *_ADVANCE}),
+    Phase.COMMIT: frozenset({Phase.REVEAL, *_ADVANCE}),
+    Phase.REVEAL: frozenset({Phase.DECIDE, *_ADVANCE}),
+    Phase.DECIDE: frozenset({Phase.HOLD, *_ADVANCE}),
+    Phase.HOLD: frozenset({Phase.MEASURE, Phase.COMMIT, Phase.REVEAL, *_ADVANCE}),
+    Phase.DONE: frozenset(),
+    Phase.ABORTED: frozenset(),
+}
+BUFFER_PER_DRONE = 16  # messages held for a later step or attempt, per roster member
+RecordKey = tuple[DroneId, int, int, Kind]
+
+
+@dataclass
+class _Record:
+    """The first envelope seen per (sender, step, attempt, kind), and how it came."""
+
+    envelope: bytes
+    message: Message
+    direct: bool  # False: only seen relayed inside someone's evidence
+
+
+class IllegalTransitionError(RuntimeError):
+    """Our own bug: the node tried a transition the table forbids."""
+
+
+@dataclass
+class Node:
+    """The protocol core of drone `me`. Construct, call `start`, then `handle` events."""
+
+    params: ProtocolParams
+    me: DroneId
+    offsets: tuple[tuple[float, ...], ...]  # δ_{me,s} for every step (the secret clue)
+    rng: np.random.Generator
+    phase: Phase = Phase.FLY
+    step: int = 0
+    attempt: int = 0
+    base: tuple[float, ...] = ()
+    phase_since: float = 0.0
+    fixes: list[tuple[float, ...]] = field(default_factory=list)
+    round: Round = field(default_factory=lambda: Round(0, 0, 0.0))
+    decisions: dict[DroneId, Decide] = field(default_factory=dict)
+    own_decision: Decide | None = None
+    alive: frozenset[DroneId] = frozenset()
+    excluded: set[DroneId] = field(default_factory=set)
+    strikes: Counter[DroneId] = field(default_factory=Counter)
+    rejections: Counter[str] = field(default_factory=Counter)
+    records: dict[RecordKey, _Record] = field(default_factory=dict)
+    pending: list[ev.Received] = field(default_factory=list)
+    arrived: bool = False  # at this step's target
+    _out: list[ev.Action] = field(default_factory=list)
+
+    # ---- public API -------------------------------------------------------------------
+
+    def start(self, now: float) -> list[ev.Action]:
+        """Begin the mission at the launch point: fly to the first clue."""
+        self.alive = self.alive or self.params.roster
+        self.base = self.params.launch_enu_m
+        self._out = []
+        self._begin_step(now)
+        return self._flush()
+
+    def handle(self, event: ev.Event) -> list[ev.Action]:
+        """Feed one event; returns the actions it causes, in order."""
+        self._out = []
+        if self.phase not in (Phase.DONE, Phase.ABORTED):
+            self._dispatch(event)
+            self._poll(event.now)
+        return self._flush()
+
+    def next_deadline(self) -> float | None:
+        """The earliest time at which a Tick could change anything (None: no deadline)."""
+        p = self.params
+        due = {
+            Phase.FLY: self.phase_since + p.fly_timeout_s,
+            Phase.MEASURE: self.phase_since + p.measure_window_s,
+            Phase.COMMIT: self.round.started_at + p.commit_timeout_s,
+            Phase.REVEAL: min(self._reveal_deadline(), self._own_reveal_due()),
+            Phase.DECIDE: self.phase_since + p.decide_timeout_s,
+            Phase.HOLD: self.phase_since + p.retry_hold_s,
+        }
+        return due.get(self.phase)
+
+    @property
+    def members(self) -> frozenset[DroneId]:
+        """Live, non-excluded roster members."""
+        return self.alive - frozenset(self.excluded)
+
+    # ---- event dispatch ---------------------------------------------------------------
+
+    def _dispatch(self, event: ev.Event) -> None:
+        if isinstance(event, ev.Received):
+            self._on_received(event)
+        elif isinstance(event, ev.Rejected):
+            self.rejections[event.reason] += 1
+        elif isinstance(event, ev.Arrived):
+            self.arrived = True
+            if self.phase is Phase.FLY:
+                self._go(Phase.MEASURE, event.now)
+        elif isinstance(event, ev.Fix) and self.phase is Phase.MEASURE:
+            self.fixes.append(event.pos_enu_m)
+        elif isinstance(event, ev.Membership):
+            self.alive = event.alive & self.params.roster
+
+    def _on_received(self, event: ev.Received, *, recorded: bool = False) -> None:
+        msg = event.message
+        sender = msg.header.sender
+        if sender == self.me:
+            return  # our own publication looped back
+        if sender in self.excluded:
+            self.rejections["excluded_sender"] += 1
+            return
+        if not recorded and not self._record(msg, event.envelope, direct=not event.relayed):
+            return
+        if event.relayed:
+            return
+        where = self._placement(msg)
+        if where == "now":
+            self._route(msg, event)
+        elif where == "later":
+            self._hold_for_later(event)
+        else:
+            self.rejections[where] += 1
+
+    def _placement(self, msg: Message) -> str:
+        """'now', 'later', or the reason to drop a message for its step and attempt."""
+        h = msg.header
+        if isinstance(msg, Decide | Evidence) and h.step == self.step:
+            return "now"  # decisions from any attempt count; evidence is timeless
+        if h.step < self.step or (h.step == self.step and h.attempt < self.attempt):
+            return "stale_step"
+        if h.step > self.step + 1:
+            return "future_step"
+        if h.step == self.step + 1 or h.attempt > self.attempt:
+            return "later"
+        return "now"
+
+    def _route(self, msg: Message, event: ev.Received) -> None:
+        if isinstance(msg, Commit):
+            self._count(self.round.add_commit(msg.header.sender, msg.digest))
+            early = self.round.early.pop(msg.header.sender, None)
+            if early is not None:
+                self._on_reveal(early[0], ev.Received(event.now, early[0], early[1]))
+        elif isinstance(msg, Reveal):
+            self._on_reveal(msg, event)
+        elif isinstance(msg, Withdraw):
+            self.round.withdrawn.add(msg.header.sender)
+        elif isinstance(msg, Decide):
+            self._on_decide(msg, event.now)
+
+    def _on_reveal(self, msg: Reveal, event: ev.Received) -> None:
+        sender = msg.header.sender
+        if self.params.commit_reveal and not self.round.frozen and sender not in self.round.commits:
+            self.round.early[sender] = (msg, event.envelope)  # its commitment is still in flight
+            return
+        if self.params.commit_reveal and not self.round.frozen:
+            # The commit set is frozen at the first reveal seen, whatever our phase.
+            if self.phase is Phase.COMMIT:
+                self._freeze(event.now)
+            else:
+                self.round.freeze(event.now)
+        reason = self.round.add_reveal(msg, event.envelope, self.params.commit_reveal)
+        if reason == "reveal_mismatch":
+            self._strike(sender)
+        self._count(reason)
+
+    def _on_decide(self, msg: Decide, now: float) -> None:
+        self.decisions[msg.header.sender] = msg
+        self._check_seen(msg)
+        if self.own_decision is None:
+            self._try_adopt(now)
+
+    # ---- equivocation evidence ----------------------------------------------------------
+
+    def _record(self, msg: Message, envelope: bytes, *, direct: bool) -> bool:
+        """Remember the first message per (sender, step, attempt, kind).
+
+        Returns False when the message must go no further: a duplicate, or the second
+        half of an equivocation (which is proved and excludes the sender)."""
+        kind = phase_of(msg)
+        if kind is Kind.EVIDENCE:
+            return True  # a drone may publish several pieces of evidence per step
+        h = msg.header
+        key = (h.sender, h.step, h.attempt, kind)
+        first = self.records.get(key)
+        if first is None:
+            self.records[key] = _Record(envelope, msg, direct)
+            return True
+        if first.envelope != envelope and first.message != msg:
+            self._prove_equivocation(h.sender, first.envelope, envelope, h.step)
+            return False
+        if direct and not first.direct:
+            first.direct = True  # seen relayed before; this is the real delivery
+            return True
+        self.rejections["duplicate"] += 1
+        return False
+
+    def _prove_equivocation(self, accused: DroneId, first: bytes, second: bytes, step: int) -> None:
+        self._publish(Evidence(self._header(step), accused, (first, second)))
+        self._exclude(accused, "equivocation")
+
+    def _check_seen(self, msg: Decide) -> None:
+        """Relay our copy of any reveal the decider saw differently."""
+        h = msg.header
+        if (h.step, h.attempt) != (self.round.step, self.round.attempt):
+            return
+        for drone, digest in msg.seen:
+            if drone == self.me:
+                continue  # we know what we sent; nobody can forge our signature
+            ours = self.round.reveals.get(drone)
+            if ours and envelope_digest(ours[1]) != digest and drone not in self.round.notices_sent:
+                self.round.notices_sent.add(drone)
+                self._publish(Evidence(self._header(self.step), drone, (ours[1],)))
+
+    def _exclude(self, drone: DroneId, reason: str) -> None:
+        if drone not in self.excluded and drone != self.me:
+            self.excluded.add(drone)
+            self._out.append(ev.Excluded(drone, reason))
+
+    def _strike(self, drone: DroneId) -> None:
+        self.strikes[drone] += 1
+        if self.strikes[drone] >= self.params.strike_limit:
+            self._exclude(drone, "strikes")
+
+    # ---- deadlines and phase changes ------------------------------------------------------
+
+    def _poll(self, now: float) -> None:
+        """Advance through every phase whose condition now holds."""
+        for _ in range(16):  # each pass either changes phase or stops
+            before = (self.phase, self.step, self.attempt)
+            self._poll_once(now)
+            if (self.phase, self.step, self.attempt) == before:
+                return
+
+    def _poll_once(self, now: float) -> None:
+        p, r = self.params, self.round
+        if self.phase is Phase.FLY and now >= self.phase_since + p.fly_timeout_s:
+            self._withdraw(now, "unreachable")
+        elif self.phase is Phase.MEASURE and now >= self.phase_since + p.measure_window_s:
+            self._finish_measuring(now)
+        elif self.phase is Phase.COMMIT and (
+            not r.awaiting_commits(self.members) or now >= r.started_at + p.commit_timeout_s
+        ):
+            self._freeze(now)
+        elif self.phase is Phase.REVEAL:
+            if not r.revealed and r.reporting and now >= self._own_reveal_due():
+                self._publish_reveal()
+            if (
+                not r.awaiting_reveals(self.members, p.commit_reveal)
+                or now >= self._reveal_deadline()
+            ):
+                self._solve(now)
+        elif self.phase is Phase.DECIDE:
+            self._poll_decide(now)
+        elif self.phase is Phase.HOLD and now >= self.phase_since + p.retry_hold_s:
+            self._retry(now)
+
+    def _own_reveal_due(self) -> float:
+        r = self.round
+        if r.revealed or not r.reporting or r.frozen_at is None:
+            return float("inf")
+        return r.frozen_at + self.params.reveal_delay_s
+
+    def _reveal_deadline(self) -> float:
+        r, p = self.round, self.params
+        if p.commit_reveal:
+            return (r.frozen_at if r.frozen_at is not None else r.started_at) + p.reveal_timeout_s
+        return r.started_at + p.commit_timeout_s
+
+    def _go(self, phase: Phase, now: float) -> None:
+        if phase not in TRANSITIONS[self.phase]:
+            raise IllegalTransitionError(f"{self.phase.value} -> {phase.value} at step {self.step}")
+        self.phase, self.phase_since = phase, now
+
+    def _begin_step(self, now: float) -> None:
+        target = tuple(
+            float(b + o) for b, o in zip(self.base, self.offsets[self.step], strict=True)
+        )
+        self.attempt, self.decisions, self.own_decision = 0, {}, None
+        self.arrived, self.fixes = False, []
+        self.round = Round(self.step, 0, now)
+        self._out.append(ev.FlyTo(target, self.step))
+        self.phase, self.phase_since = Phase.FLY, now
+        self._replay_pending(now)
+
+    def _finish_measuring(self, now: float) -> None:
+        if not self.fixes:
+            self._withdraw(now, "no_fix")
+            return
+        if self.round.frozen:
+            self._withdraw(now, "late")  # peers froze their commit sets without us
+            return
+        pos = tuple(float(x) for x in np.mean(np.array(self.fixes), axis=0))
+        r = self.round
+        r.reporting, r.own_pos, r.started_at = True, pos, now
+        r.own_nonce = self.rng.bytes(NONCE_BYTES) if self.params.commit_reveal else b""
+        h = self._header(self.step)
+        if self.params.commit_reveal:
+            r.commits[self.me] = commitment_digest(h, pos, r.own_nonce)
+            self._publish(Commit(h, r.commits[self.me]))
+            self._go(Phase.COMMIT, now)
+        else:
+            self._publish_reveal()
+            self._go(Phase.REVEAL, now)
+
+    def _withdraw(self, now: float, reason: str) -> None:
+        self.round.reporting, self.round.started_at = False, now
+        self.round.withdrawn.add(self.me)
+        self._publish(Withdraw(self._header(self.step), reason))
+        self._out.append(ev.Withdrew(self.step, self.attempt, reason))
+        self._go(Phase.COMMIT if self.params.commit_reveal else Phase.REVEAL, now)
+
+    def _freeze(self, now: float) -> None:
+        self.round.freeze(now)
+        if self.phase is Phase.COMMIT:
+            self._go(Phase.REVEAL, now)
+
+    def _publish_reveal(self) -> None:
+        r = self.round
+        assert r.own_pos is not None
+        msg = Reveal(self._header(self.step), r.own_pos, r.own_nonce)
+        r.reveals[self.me] = (r.own_pos, b"")  # our own envelope is the shell's business
+        r.revealed = True
+        self._publish(msg)
+
+    # ---- solving, the decision barrier, retries ------------------------------------------
+
+    def _live_count(self) -> int:
+        return len(self.members - self.round.withdrawn)
+
+    def _solve(self, now: float) -> None:
+        p = self.params
+        self.round.freeze(now)
+        ids, points = self.round.points(frozenset(self.excluded))
+        threshold = p.threshold_at(self.step, self._live_count())
+        self._go(Phase.DECIDE, now)
+        if len(ids) < p.dim + 1:
+            self._abstain("not_enough_reports")
+            return
+        direction = np.array(p.directions[self.step])
+        result = solve(
+            points,
+            direction,
+            tolerance_m=p.tolerance_m,
+            threshold=threshold,
+            rng=self.rng,
+            ambiguity_m=p.match_m,
+        )
+        if isinstance(result, Solution):
+            self._decide(result, ids)
+        else:
+            self._abstain(result.reason.value)
+        if self.own_decision is None:
+            self._try_adopt(now)
+
+    def _decide(self, result: Solution, ids: list[DroneId]) -> None:
+        inliers = tuple(ids[i] for i in result.inliers)
+        outliers = tuple(ids[i] for i in result.outliers)
+        seen = tuple((d, envelope_digest(self.round.reveals[d][1])) for d in ids if d != self.me)
+        waypoint = tuple(float(x) for x in result.waypoint)
+        self.own_decision = Decide(self._header(self.step), waypoint, inliers, outliers, seen)
+        self.decisions[self.me] = self.own_decision
+        self._publish(self.own_decision)
+        for drone in outliers:
+            self._strike(drone)
+
+    def _abstain(self, reason: str) -> None:
+        self._publish(Abstain(self._header(self.step), reason))
+        self._out.append(ev.Abstained(self.step, self.attempt, reason))
+
+    def _poll_decide(self, now: float) -> None:
+        late = now >= self.phase_since + self.params.decide_timeout_s
+        own = self.own_decision
+        if own is not None:
+            agreeing = len(self._agreeing(own.waypoint_enu_m))
+            if late or agreeing >= self.params.threshold_at(self.step, self._live_count()):
+                self._move_on(now, own.waypoint_enu_m, own.inliers, own.outliers, adopted=False)
+        elif late:
+            if self.attempt >= self.params.max_retries:
+                self._abort(now, f"no decision after {self.attempt + 1} attempts")
+            else:
+                self._go(Phase.HOLD, now)
+
+    def _agreeing(self, waypoint: tuple[float, ...]) -> list[Decide]:
+        target = np.array(waypoint)
+        return [
+            d
+            for s, d in self.decisions.items()
+            if s not in self.excluded
+            and np.linalg.norm(np.array(d.waypoint_enu_m) - target) <= self.params.match_m
+        ]
+
+    def _try_adopt(self, now: float) -> None:
+        """Follow f_s + 1 matching peer decisions: at least one is an honest drone's."""
+        need = self.params.fault_budget_at(self.step, self._live_count()) + 1
+        best: list[Decide] = []
+        for decision in self.decisions.values():
+            group = self._agreeing(decision.waypoint_enu_m)
+            if len(group) > len(best):
+                best = group
+        if len(best) >= need:
+            median = np.median(np.array([d.waypoint_enu_m for d in best]), axis=0)
+            waypoint = tuple(float(x) for x in median)
+            self._move_on(now, waypoint, (), (), adopted=True)
+
+    def _move_on(
+        self,
+        now: float,
+        waypoint: tuple[float, ...],
+        inliers: tuple[DroneId, ...],
+        outliers: tuple[DroneId, ...],
+        *,
+        adopted: bool,
+    ) -> None:
+        self._out.append(ev.Decided(self.step, self.attempt, waypoint, inliers, outliers, adopted))
+        self.base = waypoint
+        self._prune_records()
+        if self.step + 1 >= self.params.steps:
+            self._out.append(ev.FlyTo(waypoint, self.params.steps))
+            self._out.append(ev.Finished(waypoint))
+            self._go(Phase.DONE, now)
+            return
+        self._go(Phase.FLY, now)
+        self.step += 1
+        self._begin_step(now)
+
+    def _retry(self, now: float) -> None:
+        self.attempt += 1
+        self.round = Round(self.step, self.attempt, now)
+        self.own_decision = None
+        self.fixes = []
+        if self.arrived:
+            self._go(Phase.MEASURE, now)  # measure afresh: a jammer may have moved on
+        else:
+            self._withdraw(now, "unreachable")
+        self._replay_pending(now)
+
+    def _abort(self, now: float, reason: str) -> None:
+        self._out.append(ev.Aborted(self.step, reason))
+        self._out.append(ev.FlyTo(self.params.launch_enu_m, -1))
+        self._go(Phase.ABORTED, now)
+
+    # ---- small helpers ---------------------------------------------------------------------
+
+    def _header(self, step: int) -> Header:
+        return header(self.params.mission_id, step, self.attempt, self.me)
+
+    def _publish(self, message: Message) -> None:
+        self._out.append(ev.Publish(message))
+
+    def _count(self, reason: str | None) -> None:
+        if reason is not None:
+            self.rejections[reason] += 1
+
+    def _hold_for_later(self, event: ev.Received) -> None:
+        if len(self.pending) >= BUFFER_PER_DRONE * self.params.drones:
+            self.rejections["buffer_full"] += 1
+            return
+        self.pending.append(event)
+
+    def _replay_pending(self, now: float) -> None:
+        waiting, self.pending = self.pending, []
+        for event in waiting:
+            self._on_received(ev.Received(now, event.message, event.envelope), recorded=True)
+
+    def _prune_records(self) -> None:
+        """Forget equivocation records older than the step we are finishing."""
+        self.records = {k: v for k, v in self.records.items() if k[1] >= self.step}
+
+    def _flush(self) -> list[ev.Action]:
+        out, self._out = self._out, []
+        return out

@@ -1,0 +1,82 @@
+"""Bookkeeping for one attempt at one step: commitments, reveals, withdrawals.
+
+A `Round` only records and checks; the node decides when phases change. Every
+refusal is returned as a reason string, which the node counts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarmd.core.geometry import FloatArray
+from swarmd.core.messages import DroneId, Header, Reveal, commitment_digest
+
+
+@dataclass
+class Round:
+    step: int
+    attempt: int
+    started_at: float  # when this drone began collecting (COMMIT, or REVEAL in plain mode)
+    reporting: bool = False  # False: this drone withdrew and only listens
+    own_pos: tuple[float, ...] | None = None
+    own_nonce: bytes = b""
+    revealed: bool = False  # our own reveal is out
+    commits: dict[DroneId, bytes] = field(default_factory=dict)
+    frozen_at: float | None = None
+    reveals: dict[DroneId, tuple[tuple[float, ...], bytes]] = field(default_factory=dict)
+    withdrawn: set[DroneId] = field(default_factory=set)
+    notices_sent: set[DroneId] = field(default_factory=set)
+    # Reveals that overtook their own commitment on the network, until it arrives.
+    early: dict[DroneId, tuple[Reveal, bytes]] = field(default_factory=dict)
+
+    @property
+    def frozen(self) -> bool:
+        return self.frozen_at is not None
+
+    def add_commit(self, sender: DroneId, digest: bytes) -> str | None:
+        if self.frozen:
+            return "late_commit"
+        self.commits[sender] = digest
+        return None
+
+    def add_reveal(self, reveal: Reveal, envelope: bytes, commit_reveal: bool) -> str | None:
+        sender = reveal.header.sender
+        if commit_reveal:
+            digest = self.commits.get(sender)
+            if digest is None:
+                return "uncommitted_reveal"
+            if commitment_digest(reveal.header, reveal.pos_enu_m, reveal.nonce) != digest:
+                return "reveal_mismatch"
+        elif self.frozen:
+            return "late_reveal"
+        self.reveals[sender] = (reveal.pos_enu_m, envelope)
+        return None
+
+    def freeze(self, now: float) -> None:
+        if self.frozen_at is None:
+            self.frozen_at = now
+
+    def committers(self) -> frozenset[DroneId]:
+        return frozenset(self.commits) - self.withdrawn
+
+    def awaiting_commits(self, members: frozenset[DroneId]) -> frozenset[DroneId]:
+        return members - self.withdrawn - frozenset(self.commits)
+
+    def awaiting_reveals(
+        self, members: frozenset[DroneId], commit_reveal: bool
+    ) -> frozenset[DroneId]:
+        expected = self.committers() & members if commit_reveal else members - self.withdrawn
+        return expected - frozenset(self.reveals)
+
+    def points(self, excluded: frozenset[DroneId]) -> tuple[list[DroneId], FloatArray]:
+        """Reporters (sorted) and their positions, leaving out excluded drones."""
+        ids = sorted(d for d in self.reveals if d not in excluded)
+        dim = len(next(iter(self.reveals.values()))[0]) if self.reveals else 0
+        pts = np.array([self.reveals[d][0] for d in ids], dtype=np.float64).reshape(len(ids), dim)
+        return ids, pts
+
+
+def header(mission_id: str, step: int, attempt: int, sender: DroneId) -> Header:
+    return Header(mission_id=mission_id, step=step, attempt=attempt, sender=sender)

@@ -1,0 +1,1 @@
+"""Message buses: in-memory (simulation) and Eclipse Zenoh (real processes)."""
