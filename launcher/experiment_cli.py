@@ -90,7 +90,19 @@ def run(args: argparse.Namespace) -> int:
     return runner(args)
 
 
+CAMPAIGN_EPILOG = """criteria:
+  paper           at least one drone reaches B (the paper's Fig. 9)
+  protocol-leave  zombies and captives leave, nobody lies; every waypoint's roster
+                  must reach m* + 1 + slack so the localization can decide
+  protocol-stay   zombies stay and lie, captives leave; every waypoint needs
+                  roster >= 2 * zombies + m* + 1 + slack (DESIGN 4.5 fault budget)
+losses take effect on arrival at a waypoint, before that waypoint's solve.
+see docs/paper-reproduction.md for the model and its assumptions."""
+
+
 def _add_campaign_flags(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = CAMPAIGN_EPILOG
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     add = parser.add_argument
     add(
         "--lambdas",
@@ -106,7 +118,13 @@ def _add_campaign_flags(parser: argparse.ArgumentParser) -> None:
         help="swarm sizes: start:stop:step (stop included), or a comma list",
     )
     add("--waypoints", type=int, default=10, metavar="K", help="attacked waypoints (default 10)")
-    add("--trials", type=int, default=10_000, metavar="T", help="Monte-Carlo missions per point")
+    add(
+        "--trials",
+        type=int,
+        default=10_000,
+        metavar="T",
+        help="Monte-Carlo missions per point (default 10000)",
+    )
     add("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     add("--out", type=Path, required=True, metavar="DIR", help="directory for PNG, CSV, JSON")
     add("--dim", type=int, choices=(2, 3), default=2, help="dimension d (default 2)")
@@ -115,8 +133,9 @@ def _add_campaign_flags(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         choices=[c.value for c in Criterion],
         dest="criteria",
+        metavar="NAME",
         default=[c.value for c in Criterion],
-        help="success criteria (default: all three)",
+        help="paper, protocol-leave and/or protocol-stay (default: all three)",
     )
     add(
         "--m-star",
