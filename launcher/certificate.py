@@ -46,7 +46,7 @@ def certify_step(
     """m* for one step's layout: the best catch of any fake moving Q beyond E."""
     band = noise_band_m(tolerance_m, sigma_m)
     candidates = all_candidates(
-        points_m, centre_m, radius_m, direction, band_m=band, shift_m=tolerance_m, rng=rng
+        points_m, centre_m, radius_m, direction, band_m=band, shift_m=band, rng=rng
     )
     true_waypoint = centre_m + radius_m * direction
     fake = best_fake(

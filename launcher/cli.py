@@ -21,7 +21,9 @@ EXIT_USAGE = 2
 
 # name -> (module, one-line help). Modules are imported only when their command runs.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("launcher.demo_cli", "plan and fly a small demo mission with two colluding zombies"),
     "plan": ("launcher.plan_cli", "plan a mission: manifest, secret clues, truth"),
+    "sim": ("launcher.sim_cli", "fly a planned mission in the in-process simulator"),
     "experiment": ("launcher.experiment_cli", "run a study (e.g. the paper's Fig. 9 campaign)"),
 }
 

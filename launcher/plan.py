@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import secrets
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +44,7 @@ RADIUS_GROWTH = 1.5  # factor by which the radii grow when a budget does not cer
 RADIUS_DRAW_SPREAD = 1.25  # r_s is drawn in [r, 1.25 r] for the current base radius r
 LEG_LENGTH_M = (200.0, 600.0)  # random paths: horizontal leg length range
 LEG_CLIMB_M = 30.0
+DEADLINE_MARGIN_S = 10.0  # slack on top of the computed arrival spread
 DEFAULT_ORIGIN = Origin(
     46.5197, 6.6323, 400.0
 )  # random 3-D paths: at most this much climb or descent per leg
@@ -201,6 +202,7 @@ def _assemble(
     mission_id = secrets.token_hex(8)
     launch = _launch(request)
     m_star = max(m_stars)
+    timing = _timing(request.timing, launch, steps)
     manifest = Manifest(
         format=MANIFEST_FORMAT,
         mission_id=mission_id,
@@ -217,7 +219,7 @@ def _assemble(
         threshold=faults + m_star + 1,
         slack=request.slack,
         commit_reveal=request.commit_reveal,
-        timing=request.timing,
+        timing=timing,
         steps=tuple(
             StepPublic(_floats(s.direction), m) for s, m in zip(steps, m_stars, strict=True)
         ),
@@ -245,6 +247,22 @@ def _assemble(
         steps=tuple(TruthStep(_floats(s.centre_m), s.radius_m) for s in steps),
     )
     return PlannedMission(manifest, clues, truth, authority)
+
+
+def _timing(timing: Timing, launch: FloatArray, steps: list[StepGeometry]) -> Timing:
+    """Size the commit window to the spread of arrival times, and the flight deadline
+    to the longest leg, at the swarm's cruise speed: drones that fly further must not
+    be left out of the step just for arriving last."""
+    previous = np.broadcast_to(launch, steps[0].points_m.shape)
+    spread_s, longest_s = 0.0, 0.0
+    for step in steps:
+        legs_s = np.linalg.norm(step.points_m - previous, axis=1) / timing.cruise_speed_m_s
+        spread_s = max(spread_s, float(legs_s.max() - legs_s.min()))
+        longest_s = max(longest_s, float(legs_s.max()))
+        previous = step.points_m
+    commit = max(timing.commit_timeout_s, math.ceil(spread_s + DEADLINE_MARGIN_S))
+    fly = max(timing.fly_timeout_s, math.ceil(2 * longest_s + DEADLINE_MARGIN_S))
+    return replace(timing, commit_timeout_s=float(commit), fly_timeout_s=float(fly))
 
 
 def _waypoints(request: PlanRequest, rng: np.random.Generator) -> list[FloatArray]:

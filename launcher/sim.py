@@ -3,7 +3,7 @@
 Every drone is a `swarmd.core.node.Node` (the daemon's core, unchanged) whose
 messages are signed and strictly decoded by `swarmd.codec` and carried by the seeded
 lossy `MemoryBus`. Zombies run the same core behind an `adversary.behaviours`
-transform. Vehicles are a stand-in: straight flight at constant speed, and GNSS fixes
+transform. Vehicles are a stand-in: straight flight at the manifest's cruise speed, and GNSS fixes
 with a per-measurement bias of σ per axis plus small white noise.
 
 The loop pops the earliest of: a message delivery, a vehicle arrival or fix, a liar's
@@ -29,7 +29,6 @@ from swarmd.errors import PeerMisbehaved
 from swarmd.mission import Clue, Manifest, Truth, protocol_params
 from swarmd.transport.memory import LinkModel, MemoryBus
 
-SPEED_M_S = 15.0
 FIX_PERIOD_S = 0.2
 WHITE_NOISE_FRACTION = 0.25  # white fix noise, as a fraction of σ
 TIME_LIMIT_S = 50_000.0
@@ -260,7 +259,8 @@ class Simulation:
         flight = self._flight.get(drone, 0) + 1
         self._flight[drone] = flight
         distance = float(np.linalg.norm(np.subtract(target, self.position[drone])))
-        self._schedule(self.now + distance / SPEED_M_S, "arrive", drone, flight)
+        speed = self.manifest.timing.cruise_speed_m_s
+        self._schedule(self.now + distance / speed, "arrive", drone, flight)
 
     def _schedule_fixes(self, drone: DroneId) -> None:
         if drone in self.config.jammed:

@@ -49,6 +49,7 @@ class Timing:
     retry_hold_s: float = 2.0
     max_retries: int = 2
     strike_limit: int = 3
+    cruise_speed_m_s: float = 15.0  # the speed the planner sized the deadlines for
 
 
 @dataclass(frozen=True)

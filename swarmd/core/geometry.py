@@ -51,6 +51,7 @@ GAUSS_NEWTON_STEPS = 25
 class NoDecisionReason(enum.StrEnum):
     NOT_ENOUGH_SUPPORT = "not_enough_support"
     AMBIGUOUS = "ambiguous"
+    TOO_MANY_OUTLIERS = "too_many_outliers"
     DEGENERATE = "degenerate"
 
 
@@ -111,6 +112,7 @@ def solve(
     threshold: int,
     rng: np.random.Generator | None = None,
     ambiguity_m: float | None = None,
+    max_outliers: int | None = None,
     exhaustive_limit: int = EXHAUSTIVE_LIMIT,
     confidence: float = DEFAULT_CONFIDENCE,
 ) -> SolveResult:
@@ -120,7 +122,10 @@ def solve(
     unit vector v. A sphere is accepted only when at least `threshold` reports lie
     within `tolerance_m` of it after a least-squares refit on those reports. Two
     accepted spheres whose waypoints differ by more than `ambiguity_m` (default
-    4 × tolerance) give NoDecision(AMBIGUOUS). `rng` drives RANSAC (seeded default).
+    4 × tolerance) give NoDecision(AMBIGUOUS). With `max_outliers` (the fault
+    budget f), a sphere that more than f reports disagree with is no decision either
+    (TOO_MANY_OUTLIERS): accepting it would mean more faults than assumed, which is
+    exactly when a fake can win. `rng` drives RANSAC (seeded default).
     Raises SolverInputError for NaN/inf, wrong shapes, a non-unit v or m < d + 1.
     """
     points, unit = _validated(points_m, direction, tolerance_m, threshold)
@@ -128,8 +133,17 @@ def solve(
         return NoDecision(NoDecisionReason.NOT_ENOUGH_SUPPORT, 0, "none", 0)
     search = _Search(points, unit, tolerance_m, threshold, ambiguity_m or 4.0 * tolerance_m)
     if math.comb(len(points), points.shape[1] + 1) <= exhaustive_limit:
-        return search.exhaustive()
-    return search.ransac(rng or np.random.default_rng(0), confidence)
+        result = search.exhaustive()
+    else:
+        result = search.ransac(rng or np.random.default_rng(0), confidence)
+    if (
+        isinstance(result, Solution)
+        and max_outliers is not None
+        and len(result.outliers) > max_outliers
+    ):
+        reason = NoDecisionReason.TOO_MANY_OUTLIERS
+        return NoDecision(reason, len(result.inliers), result.method, result.trials)
+    return result
 
 
 def spheres_through(subsets_m: FloatArray) -> tuple[FloatArray, FloatArray, BoolArray]:

@@ -421,6 +421,7 @@ class Node:
             threshold=threshold,
             rng=self.rng,
             ambiguity_m=p.match_m,
+            max_outliers=p.fault_budget_at(self.step, self._live_count()),
         )
         if isinstance(result, Solution):
             self._decide(result, ids)

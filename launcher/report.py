@@ -1,0 +1,144 @@
+"""Mission results: the summary.json document and the per-step table.
+
+One shape for `swarm sim` and `swarm run`: per step the true waypoint, every honest
+drone's decision (or none) and its error, the inliers and outliers, and exclusions;
+counts of rejected messages by reason; success.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from swarmd.core import events as ev
+from swarmd.core.messages import DroneId
+from swarmd.mission import Manifest, Truth
+
+
+@dataclass(frozen=True)
+class DroneRecord:
+    """What one drone reported about its mission (from the simulator or its log)."""
+
+    drone: DroneId
+    liar: bool
+    decisions: dict[int, ev.Decided]
+    exclusions: list[tuple[int, ev.Excluded]]
+    aborted: ev.Aborted | None
+    finished: bool
+
+
+def summarize(
+    manifest: Manifest,
+    truth: Truth,
+    records: list[DroneRecord],
+    rejections: Counter[str],
+    extra: dict[str, Any],
+) -> dict[str, Any]:
+    """The summary.json document. `success`: every honest drone finished and every
+    honest decision lies within the manifest's error bound."""
+    honest = [r for r in records if not r.liar]
+    steps = [_step(s, manifest, truth, honest) for s in range(manifest.waypoints)]
+    wrong = sum(step["wrong_decisions"] for step in steps)
+    aborted = sorted({r.aborted.step for r in honest if r.aborted is not None})
+    success = wrong == 0 and all(r.finished for r in honest)
+    return {
+        "mission_id": manifest.mission_id,
+        "success": success,
+        "outcome": "success" if success else ("wrong_decision" if wrong else "aborted"),
+        "drones": manifest.drones,
+        "dim": manifest.dim,
+        "fault_budget": manifest.fault_budget,
+        "threshold": manifest.threshold,
+        "error_bound_m": manifest.error_bound_m,
+        "commit_reveal": manifest.commit_reveal,
+        "liars": sorted(int(r.drone) for r in records if r.liar),
+        "honest_finished": sum(r.finished for r in honest),
+        "honest_total": len(honest),
+        "wrong_decisions": wrong,
+        "aborted_at_steps": aborted,
+        "steps": steps,
+        "rejections": dict(sorted(rejections.items())),
+        **extra,
+    }
+
+
+def _step(step: int, manifest: Manifest, truth: Truth, honest: list[DroneRecord]) -> dict[str, Any]:
+    true_q = np.array(truth.waypoints_enu_m[step])
+    decisions: dict[str, Any] = {}
+    errors = []
+    for record in honest:
+        decided = record.decisions.get(step)
+        if decided is None:
+            decisions[str(int(record.drone))] = None
+            continue
+        error = float(np.linalg.norm(np.array(decided.waypoint_enu_m) - true_q))
+        errors.append(error)
+        decisions[str(int(record.drone))] = {
+            "waypoint_enu_m": list(decided.waypoint_enu_m),
+            "error_m": error,
+            "attempt": decided.attempt,
+            "adopted": decided.adopted,
+        }
+    solved = [
+        r.decisions[step] for r in honest if step in r.decisions and not r.decisions[step].adopted
+    ]
+    inliers, outliers = _consensus_sets(solved)
+    return {
+        "step": step,
+        "true_waypoint_enu_m": list(truth.waypoints_enu_m[step]),
+        "decided": len(errors),
+        "max_error_m": max(errors) if errors else None,
+        "median_error_m": float(np.median(errors)) if errors else None,
+        "wrong_decisions": sum(e > manifest.error_bound_m for e in errors),
+        "inliers": inliers,
+        "outliers": outliers,
+        "exclusions": sorted(
+            {(int(e.drone), e.reason) for r in honest for s, e in r.exclusions if s == step}
+        ),
+        "decisions": decisions,
+    }
+
+
+def _consensus_sets(solved: list[ev.Decided]) -> tuple[list[int], list[int]]:
+    """The inlier and outlier sets most honest solvers reported."""
+    if not solved:
+        return [], []
+    counts = Counter((d.inliers, d.outliers) for d in solved)
+    (inliers, outliers), _ = counts.most_common(1)[0]
+    return [int(i) for i in inliers], [int(i) for i in outliers]
+
+
+def print_table(summary: dict[str, Any], console: Console) -> None:
+    """A per-step table, then the verdict."""
+    table = Table(title=f"mission {summary['mission_id']}")
+    for column in ("step", "decided", "max error m", "median m", "wrong", "outliers", "excluded"):
+        table.add_column(column, justify="right")
+    for step in summary["steps"]:
+        table.add_row(
+            str(step["step"]),
+            f"{step['decided']}/{summary['honest_total']}",
+            _metres(step["max_error_m"]),
+            _metres(step["median_error_m"]),
+            str(step["wrong_decisions"]),
+            ",".join(map(str, step["outliers"])) or "-",
+            ",".join(f"{d}({r})" for d, r in step["exclusions"]) or "-",
+        )
+    console.print(table)
+    rejected = ", ".join(f"{k}={v}" for k, v in summary["rejections"].items()) or "none"
+    console.print(f"rejected messages: {rejected}")
+    verdict = (
+        "[green]SUCCESS[/]" if summary["success"] else f"[red]FAILED ({summary['outcome']})[/]"
+    )
+    console.print(
+        f"{verdict}: {summary['honest_finished']}/{summary['honest_total']} honest drones finished, "
+        f"{summary['wrong_decisions']} wrong decisions (error bound {summary['error_bound_m']:.1f} m)"
+    )
+
+
+def _metres(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"

@@ -1,0 +1,94 @@
+"""`swarm sim DIR`: run a planned mission in the in-process simulator."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from adversary.behaviours import BEHAVIOURS
+from launcher.report import DroneRecord, print_table, summarize
+from launcher.sim import SimConfig, SimOutcome, simulate
+from swarmd.config import write_json_atomic
+from swarmd.errors import ConfigError
+from swarmd.mission import Clue, Manifest, Truth, load_clue, load_manifest, load_truth
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("mission", type=Path, help="mission directory written by `swarm plan`")
+    parser.add_argument("--zombies", type=int, default=0, help="compromised insiders")
+    parser.add_argument("--strategy", default="collude", choices=sorted(BEHAVIOURS))
+    parser.add_argument("--from-step", type=int, default=0, help="step from which zombies lie")
+    parser.add_argument("--loss", type=float, default=0.0, help="message loss rate in [0, 1)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", action="store_true", help="print summary.json instead of a table")
+
+
+def run(args: argparse.Namespace) -> int:
+    manifest, clues, truth = load_mission(args.mission)
+    config = sim_config(args, manifest)
+    started = time.perf_counter()
+    outcome = simulate(manifest, clues, truth, config)
+    summary = sim_summary(outcome, config, time.perf_counter() - started)
+    write_json_atomic(args.mission / "results" / "summary.json", summary)
+    if args.json:
+        json.dump(summary, sys.stdout, indent=1)
+        print()
+    else:
+        print_table(summary, Console())
+        print(f"summary: {args.mission / 'results' / 'summary.json'}")
+    return 0 if summary["success"] else 1
+
+
+def load_mission(directory: Path) -> tuple[Manifest, list[Clue], Truth]:
+    if not (directory / "manifest.json").is_file():
+        raise ConfigError(
+            f"{directory}: no manifest.json (run `swarm plan --out {directory}` first)"
+        )
+    manifest = load_manifest(directory / "manifest.json")
+    clues = [
+        load_clue(directory / "clues" / f"drone-{i}.json", manifest) for i in range(manifest.drones)
+    ]
+    return manifest, clues, load_truth(directory / "truth.json", manifest)
+
+
+def sim_config(args: argparse.Namespace, manifest: Manifest) -> SimConfig:
+    if not 0 <= args.zombies <= manifest.drones:
+        raise ConfigError(f"--zombies must be in [0, {manifest.drones}]")
+    if not 0 <= args.from_step < manifest.waypoints:
+        raise ConfigError(f"--from-step must be in [0, {manifest.waypoints - 1}]")
+    if not 0 <= args.loss < 1:
+        raise ConfigError("--loss must be in [0, 1)")
+    return SimConfig(
+        zombies=args.zombies,
+        strategy=args.strategy,
+        from_step=args.from_step,
+        loss=args.loss,
+        seed=args.seed,
+    )
+
+
+def sim_summary(outcome: SimOutcome, config: SimConfig, wall_s: float) -> dict[str, Any]:
+    records = [
+        DroneRecord(d, d in outcome.liars, log.decisions, log.exclusions, log.aborted, log.finished)
+        for d, log in sorted(outcome.logs.items())
+    ]
+    extra = {
+        "mode": "sim",
+        "config": {
+            "zombies": config.zombies,
+            "strategy": config.strategy,
+            "from_step": config.from_step,
+            "loss": config.loss,
+            "seed": config.seed,
+        },
+        "messages": {"sent": outcome.messages_sent, "lost": outcome.messages_lost},
+        "sim_time_s": outcome.end_time_s,
+        "wall_time_s": wall_s,
+    }
+    return summarize(outcome.manifest, outcome.truth, records, outcome.rejections, extra)
