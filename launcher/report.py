@@ -134,9 +134,11 @@ def print_table(summary: dict[str, Any], console: Console) -> None:
     verdict = (
         "[green]SUCCESS[/]" if summary["success"] else f"[red]FAILED ({summary['outcome']})[/]"
     )
+    finished = f"{summary['honest_finished']}/{summary['honest_total']}"
+    bound = f"{summary['error_bound_m']:.1f} m"
     console.print(
-        f"{verdict}: {summary['honest_finished']}/{summary['honest_total']} honest drones finished, "
-        f"{summary['wrong_decisions']} wrong decisions (error bound {summary['error_bound_m']:.1f} m)"
+        f"{verdict}: {finished} honest drones finished, "
+        f"{summary['wrong_decisions']} wrong decisions (error bound {bound})"
     )
 
 
