@@ -1,0 +1,61 @@
+"""Every Zenoh key expression geoswarm uses, in one place.
+
+geoswarm/<mission>/s/<step>/<phase>/<drone>   protocol messages (signed envelopes)
+geoswarm/<mission>/alive/<drone>              liveliness token (membership)
+geoswarm/<mission>/telemetry/<drone>          position and phase, for ground tools
+geoswarm/<mission>/env/gnss/<emitter>         simulated RF environment (jammers, spoofers)
+geoswarm/<mission>/ctl/<command>              launcher control, signed by the authority
+geoswarm/<mission>/adv/<channel>              colluding zombies' private channel
+"""
+
+from __future__ import annotations
+
+from swarmd.core.messages import DroneId, Phase
+
+ROOT = "geoswarm"
+
+
+def message(mission: str, step: int, phase: Phase, drone: DroneId) -> str:
+    return f"{ROOT}/{mission}/s/{step}/{phase.name.lower()}/{int(drone)}"
+
+
+def all_messages(mission: str) -> str:
+    return f"{ROOT}/{mission}/s/**"
+
+
+def alive(mission: str, drone: DroneId) -> str:
+    return f"{ROOT}/{mission}/alive/{int(drone)}"
+
+
+def all_alive(mission: str) -> str:
+    return f"{ROOT}/{mission}/alive/*"
+
+
+def drone_of_alive_key(key: str) -> DroneId | None:
+    """The drone id at the end of a liveliness key, or None if it is not one."""
+    tail = key.rsplit("/", 1)[-1]
+    return DroneId(int(tail)) if tail.isdigit() else None
+
+
+def telemetry(mission: str, drone: DroneId) -> str:
+    return f"{ROOT}/{mission}/telemetry/{int(drone)}"
+
+
+def all_telemetry(mission: str) -> str:
+    return f"{ROOT}/{mission}/telemetry/*"
+
+
+def gnss_emitter(mission: str, emitter: str) -> str:
+    return f"{ROOT}/{mission}/env/gnss/{emitter}"
+
+
+def all_gnss_emitters(mission: str) -> str:
+    return f"{ROOT}/{mission}/env/gnss/*"
+
+
+def control(mission: str, command: str) -> str:
+    return f"{ROOT}/{mission}/ctl/{command}"
+
+
+def adversary(mission: str, channel: str) -> str:
+    return f"{ROOT}/{mission}/adv/{channel}"
