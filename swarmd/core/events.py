@@ -77,14 +77,22 @@ class FlyTo:
     step: int  # the step this flight serves; K for the final leg
 
 
+Reports = tuple[tuple[DroneId, tuple[float, ...]], ...]
+
+
 @dataclass(frozen=True)
 class Decided:
+    """The waypoint this drone follows for `step`. `reports` and `threshold` are what
+    it solved with (empty when adopted), so a log can replay the decision."""
+
     step: int
     attempt: int
     waypoint_enu_m: tuple[float, ...]
     inliers: tuple[DroneId, ...]
     outliers: tuple[DroneId, ...]
     adopted: bool  # taken from f + 1 matching peer decisions, not solved here
+    reports: Reports = ()
+    threshold: int = 0
 
 
 @dataclass(frozen=True)
@@ -92,6 +100,8 @@ class Abstained:
     step: int
     attempt: int
     reason: str
+    reports: Reports = ()
+    threshold: int = 0
 
 
 @dataclass(frozen=True)

@@ -124,6 +124,7 @@ class Node:
     records: dict[RecordKey, _Record] = field(default_factory=dict)
     pending: list[ev.Received] = field(default_factory=list)
     arrived: bool = False  # at this step's target
+    solved_with: tuple[ev.Reports, int] = ((), 0)  # last solve's reports and threshold
     _out: list[ev.Action] = field(default_factory=list)
 
     # ---- public API -------------------------------------------------------------------
@@ -410,6 +411,10 @@ class Node:
         ids, points = self.round.points(frozenset(self.excluded))
         threshold = p.threshold_at(self.step, self._live_count())
         self._go(Phase.DECIDE, now)
+        self.solved_with = (
+            tuple((d, tuple(float(x) for x in pos)) for d, pos in zip(ids, points, strict=True)),
+            threshold,
+        )
         if len(ids) < p.dim + 1:
             self._abstain("not_enough_reports")
             return
@@ -443,7 +448,7 @@ class Node:
 
     def _abstain(self, reason: str) -> None:
         self._publish(Abstain(self._header(self.step), reason))
-        self._out.append(ev.Abstained(self.step, self.attempt, reason))
+        self._out.append(ev.Abstained(self.step, self.attempt, reason, *self.solved_with))
 
     def _poll_decide(self, now: float) -> None:
         late = now >= self.phase_since + self.params.decide_timeout_s
@@ -489,7 +494,12 @@ class Node:
         *,
         adopted: bool,
     ) -> None:
-        self._out.append(ev.Decided(self.step, self.attempt, waypoint, inliers, outliers, adopted))
+        reports, threshold = ((), 0) if adopted else self.solved_with
+        self._out.append(
+            ev.Decided(
+                self.step, self.attempt, waypoint, inliers, outliers, adopted, reports, threshold
+            )
+        )
         self.base = waypoint
         self._prune_records()
         if self.step + 1 >= self.params.steps:
