@@ -90,11 +90,13 @@ class Coalition:
     strategy: str
     from_step: int
     rng: np.random.Generator
+    joins: dict[DroneId, int] = field(default_factory=dict)  # per-member first lying step
     lies: dict[tuple[int, int], dict[DroneId, tuple[float, ...]]] = field(default_factory=dict)
     aimed: int = 0  # lies that used a real fake sphere (not a fallback)
 
-    def active(self, step: int) -> bool:
-        return step >= self.from_step
+    def active(self, step: int, liar: DroneId | None = None) -> bool:
+        first = self.joins.get(liar, self.from_step) if liar is not None else self.from_step
+        return step >= first
 
     def lie_for(self, liar: DroneId, view: LieView) -> tuple[float, ...]:
         key = (view.step, view.attempt)
@@ -160,7 +162,7 @@ class Behaviour:
         self.params = coalition.params
 
     def transform(self, message: Message, view: LieView) -> list[Output]:
-        if not self.coalition.active(message.header.step):
+        if not self.coalition.active(message.header.step, self.liar):
             return [Send(message)]
         return self.lie(message, view)
 

@@ -30,6 +30,7 @@ class DroneRecord:
     exclusions: list[tuple[int, ev.Excluded]]
     aborted: ev.Aborted | None
     finished: bool
+    lost: bool = False  # left the swarm (captured, destroyed): neither honest nor liar
 
 
 def summarize(
@@ -41,7 +42,7 @@ def summarize(
 ) -> dict[str, Any]:
     """The summary.json document. `success`: every honest drone finished and every
     honest decision lies within the manifest's error bound."""
-    honest = [r for r in records if not r.liar]
+    honest = [r for r in records if not r.liar and not r.lost]
     steps = [_step(s, manifest, truth, honest) for s in range(manifest.waypoints)]
     wrong = sum(step["wrong_decisions"] for step in steps)
     aborted = sorted({r.aborted.step for r in honest if r.aborted is not None})
@@ -57,6 +58,7 @@ def summarize(
         "error_bound_m": manifest.error_bound_m,
         "commit_reveal": manifest.commit_reveal,
         "liars": sorted(int(r.drone) for r in records if r.liar),
+        "lost": sorted(int(r.drone) for r in records if r.lost),
         "honest_finished": sum(r.finished for r in honest),
         "honest_total": len(honest),
         "wrong_decisions": wrong,

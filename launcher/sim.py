@@ -43,6 +43,10 @@ class SimConfig:
     seed: int = 0
     latency_s: tuple[float, float] = (0.005, 0.05)
     jammed: frozenset[DroneId] = frozenset()  # drones with no GNSS fix at all
+    # Scheduled faults, as (step, drone): from that step on the drone lies (zombies)
+    # or has left the swarm for good (captured or destroyed; its process is gone).
+    zombies_at: tuple[tuple[int, DroneId], ...] = ()
+    departures: tuple[tuple[int, DroneId], ...] = ()
 
 
 @dataclass
@@ -68,6 +72,7 @@ class SimOutcome:
     messages_sent: int
     messages_lost: int
     aimed_lies: int
+    departed: frozenset[DroneId] = frozenset()
 
 
 class Simulation:
@@ -81,7 +86,10 @@ class Simulation:
         self.rng = np.random.default_rng(config.seed)
         ids = [DroneId(c.drone_id) for c in clues]
         chosen = self.rng.choice(len(ids), size=min(config.zombies, len(ids)), replace=False)
-        self.liars = frozenset(ids[int(i)] for i in chosen)
+        scheduled = {drone for _, drone in config.zombies_at}
+        self.liars = frozenset(ids[int(i)] for i in chosen) | scheduled
+        self.departed: set[DroneId] = set()
+        self._departures_done: set[int] = set()
         self.nodes = {DroneId(c.drone_id): self._node(c) for c in clues}
         self.signers = {DroneId(c.drone_id): Signer.from_hex(c.private_key) for c in clues}
         self.decoder = codec.Decoder.from_manifest(manifest)
@@ -116,6 +124,7 @@ class Simulation:
             self.config.strategy,
             self.config.from_step,
             np.random.default_rng(self.rng.integers(2**63)),
+            joins={drone: step for step, drone in self.config.zombies_at},
         )
         cls = BEHAVIOURS[self.config.strategy]
         return {liar: cls(liar, coalition) for liar in self.liars}
@@ -146,7 +155,7 @@ class Simulation:
         return True
 
     def _finished(self) -> bool:
-        honest = (n for d, n in self.nodes.items() if d not in self.liars)
+        honest = (n for d, n in self.nodes.items() if d not in self.liars | self.departed)
         return all(n.phase in (Phase.DONE, Phase.ABORTED) for n in honest)
 
     def _schedule(self, at: float, kind: str, drone: DroneId, payload: object = None) -> None:
@@ -166,11 +175,14 @@ class Simulation:
             self._publish_raw(drone, payload)  # type: ignore[arg-type]
 
     def _feed(self, drone: DroneId, event: ev.Event) -> None:
-        self._apply(drone, self.nodes[drone].handle(event))
+        if drone not in self.departed:
+            self._apply(drone, self.nodes[drone].handle(event))
 
     # ---- deliveries -------------------------------------------------------------------------
 
     def _deliver(self, recipient: DroneId, payload: bytes) -> None:
+        if recipient in self.departed:
+            return
         decoded = self._decode(payload)
         if isinstance(decoded, str):
             self._feed(recipient, ev.Rejected(self.now, decoded))
@@ -206,6 +218,7 @@ class Simulation:
                 self._publish(drone, action.message)
             elif isinstance(action, ev.FlyTo):
                 self._fly(drone, action.target_enu_m)
+                self._depart_at(action.step)
             elif isinstance(action, ev.Decided):
                 log.decisions[action.step] = action
             elif isinstance(action, ev.Abstained):
@@ -252,7 +265,22 @@ class Simulation:
 
     def _publish_raw(self, drone: DroneId, item: tuple[bytes, DroneId | None]) -> None:
         raw, to = item
-        self.bus.publish(drone, raw, self.now, to=to)
+        if drone not in self.departed:
+            self.bus.publish(drone, raw, self.now, to=to)
+
+    def _depart_at(self, step: int) -> None:
+        """The first drone to start `step` marks the swarm's arrival there: the drones
+        scheduled to leave at this waypoint are gone, and everyone's membership says so."""
+        if step in self._departures_done:
+            return
+        self._departures_done.add(step)
+        leaving = {drone for s, drone in self.config.departures if s == step}
+        if not leaving:
+            return
+        self.departed |= leaving
+        alive = frozenset(self.nodes) - self.departed
+        for drone in alive:
+            self._feed(drone, ev.Membership(self.now, alive))
 
     def _fly(self, drone: DroneId, target: tuple[float, ...]) -> None:
         self._target[drone] = target
@@ -308,6 +336,7 @@ class Simulation:
             aimed_lies=next(iter(self.behaviours.values())).coalition.aimed
             if self.behaviours
             else 0,
+            departed=frozenset(self.departed),
         )
 
 

@@ -75,7 +75,15 @@ def sim_config(args: argparse.Namespace, manifest: Manifest) -> SimConfig:
 
 def sim_summary(outcome: SimOutcome, config: SimConfig, wall_s: float) -> dict[str, Any]:
     records = [
-        DroneRecord(d, d in outcome.liars, log.decisions, log.exclusions, log.aborted, log.finished)
+        DroneRecord(
+            d,
+            d in outcome.liars,
+            log.decisions,
+            log.exclusions,
+            log.aborted,
+            log.finished,
+            lost=d in outcome.departed,
+        )
         for d, log in sorted(outcome.logs.items())
     ]
     extra = {
