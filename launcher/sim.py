@@ -104,6 +104,7 @@ class Simulation:
         self._seq = itertools.count()
         self._flight: dict[DroneId, int] = {}  # flight counter: only the latest arrival counts
         self._target: dict[DroneId, tuple[float, ...]] = {}
+        self._tick_at: dict[DroneId, float] = {}  # the pending deadline tick per drone
         self.now = 0.0
 
     # ---- set-up --------------------------------------------------------------------------
@@ -238,7 +239,8 @@ class Simulation:
         if node.phase is Phase.MEASURE and node.phase_since == self.now and not node.fixes:
             self._schedule_fixes(drone)
         deadline = node.next_deadline()
-        if deadline is not None:
+        if deadline is not None and self._tick_at.get(drone) != deadline:
+            self._tick_at[drone] = deadline
             self._schedule(max(deadline, self.now), "tick", drone)
 
     def _publish(self, drone: DroneId, message: Message) -> None:

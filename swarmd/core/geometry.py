@@ -46,6 +46,7 @@ UNIT_TOLERANCE = 1e-6
 DEGENERACY_RATIO = 1e-9
 REFIT_ROUNDS = 3
 GAUSS_NEWTON_STEPS = 25
+PROMOTED_CANDIDATES = 4  # sub-threshold candidates refitted per batch when none reach it
 
 
 class NoDecisionReason(enum.StrEnum):
@@ -274,9 +275,8 @@ class _Search:
     def exhaustive(self) -> SolveResult:
         m, dim = self.points.shape
         index = _all_subsets(m, dim + 1)
-        masks = self._strong_masks(index)
-        order = np.argsort(-masks.sum(axis=1), kind="stable")  # best supported first
-        return self._settle(masks[order], "exhaustive", len(index))
+        masks = self._candidate_masks(index)
+        return self._settle(masks, masks, "exhaustive", len(index))
 
     def ransac(self, rng: np.random.Generator, confidence: float) -> SolveResult:
         m, dim = self.points.shape
@@ -287,44 +287,49 @@ class _Search:
         done, batch, seen = 0, 64, np.zeros((0, m), dtype=bool)
         while done < budget:
             size = min(batch, budget - done)
-            seen = np.vstack([seen, self._strong_masks(rng.integers(0, m, size=(size, dim + 1)))])
+            fresh = self._candidate_masks(rng.integers(0, m, size=(size, dim + 1)))
+            seen = np.vstack([seen, fresh])
             done, batch = done + size, batch * 2
-            result = self._settle(seen, "ransac", done)
+            result = self._settle(fresh, seen, "ransac", done)
             if isinstance(result, Solution) or result.reason == NoDecisionReason.AMBIGUOUS:
                 return result
         return self._no_decision("ransac", done)
 
-    def _strong_masks(self, index: IntArray) -> BoolArray:
-        """Distinct inlier masks of exact-fit candidates that reach the threshold."""
+    def _candidate_masks(self, index: IntArray) -> BoolArray:
+        """Distinct inlier masks of the exact spheres through each subset, best first.
+
+        Masks that reach the threshold are kept; failing any, the best few below it
+        are too, since the exact sphere through d + 1 noisy reports can sit well off
+        the true one while a refit on its inliers recovers the whole honest set."""
         centres, radii, ok = spheres_through(self.points[index])
         if not ok.any():
             return np.zeros((0, len(self.points)), dtype=bool)
         self.any_well_posed = True
         masks = support_mask(self.points, centres[ok], radii[ok], self.tol)
+        _, first = np.unique(np.packbits(masks, axis=1), axis=0, return_index=True)
+        masks = masks[first]
         counts = masks.sum(axis=1)
         self.best_support = max(self.best_support, int(counts.max()))
-        strong = masks[counts >= self.threshold]
-        _, first = np.unique(np.packbits(strong, axis=1), axis=0, return_index=True)
-        return np.asarray(strong[np.sort(first)])
+        order = np.argsort(-counts, kind="stable")
+        strong = int((counts >= self.threshold).sum())
+        keep = order[: max(strong, PROMOTED_CANDIDATES)]
+        worth_refit = (counts[keep] >= self.threshold) | (counts[keep] > self.points.shape[1] + 1)
+        return np.asarray(masks[keep[worth_refit]])
 
-    def _settle(self, masks: BoolArray, method: str, trials: int) -> SolveResult:
-        """Accept the first candidate that survives refit, unless a far rival does too.
+    def _settle(self, fresh: BoolArray, seen: BoolArray, method: str, trials: int) -> SolveResult:
+        """Accept the first fresh candidate that survives refit, unless a far rival
+        among all candidates seen does too.
 
         Only rivals whose quick algebraic waypoint is far from the accepted one are
-        refitted, so an unattacked solve refits once.
+        refitted, so an unattacked solve refits about once.
         """
-        quick = _batched_kasa_waypoints(self.points, masks, self.unit)
-        accepted, first = None, len(masks)
-        for index, mask in enumerate(masks):
-            accepted = self._refit(mask)
-            if accepted is not None:
-                first = index
-                break
+        accepted = next((a for a in map(self._refit, fresh) if a is not None), None)
         if accepted is None:
             return self._no_decision(method, trials)
+        quick = _batched_kasa_waypoints(self.points, seen, self.unit)
         distance = np.linalg.norm(quick - accepted.waypoint, axis=1)
         for j in np.flatnonzero(~(distance <= self.ambiguity_m)):  # NaN counts as far
-            rival = self._refit(masks[j]) if j > first else None
+            rival = self._refit(seen[j])
             if rival is not None and self._far(rival.waypoint, accepted.waypoint):
                 return NoDecision(NoDecisionReason.AMBIGUOUS, self.best_support, method, trials)
         return accepted.solution(self.points, self.origin, method, trials)

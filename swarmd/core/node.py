@@ -147,16 +147,18 @@ class Node:
 
     def next_deadline(self) -> float | None:
         """The earliest time at which a Tick could change anything (None: no deadline)."""
-        p = self.params
-        due = {
-            Phase.FLY: self.phase_since + p.fly_timeout_s,
-            Phase.MEASURE: self.phase_since + p.measure_window_s,
-            Phase.COMMIT: self.round.started_at + p.commit_timeout_s,
-            Phase.REVEAL: min(self._reveal_deadline(), self._own_reveal_due()),
-            Phase.DECIDE: self.phase_since + p.decide_timeout_s,
-            Phase.HOLD: self.phase_since + p.retry_hold_s,
-        }
-        return due.get(self.phase)
+        p, phase = self.params, self.phase
+        if phase is Phase.REVEAL:
+            return min(self._reveal_deadline(), self._own_reveal_due())
+        if phase is Phase.COMMIT:
+            return self.round.started_at + p.commit_timeout_s
+        wait = {
+            Phase.FLY: p.fly_timeout_s,
+            Phase.MEASURE: p.measure_window_s,
+            Phase.DECIDE: p.decide_timeout_s,
+            Phase.HOLD: p.retry_hold_s,
+        }.get(phase)
+        return None if wait is None else self.phase_since + wait
 
     @property
     def members(self) -> frozenset[DroneId]:
