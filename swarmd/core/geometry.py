@@ -32,20 +32,45 @@ from itertools import combinations
 import numpy as np
 import numpy.typing as npt
 
+from swarmd.core.spheres import (
+    BoolArray,
+    FloatArray,
+    IntArray,
+    Sphere,
+    batched_kasa_waypoints,
+    fit_algebraic,
+    fit_least_squares,
+    refit_geometric,
+    sphere_through,
+    spheres_through,
+    support_mask,
+)
 from swarmd.errors import SolverInputError
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.intp]
-BoolArray = npt.NDArray[np.bool_]
+__all__ = [
+    "BoolArray",
+    "FloatArray",
+    "IntArray",
+    "NoDecision",
+    "NoDecisionReason",
+    "Solution",
+    "SolveResult",
+    "Sphere",
+    "fit_algebraic",
+    "fit_least_squares",
+    "ransac_trials",
+    "refit_geometric",
+    "solve",
+    "sphere_through",
+    "spheres_through",
+    "support_mask",
+]
 
 EXHAUSTIVE_LIMIT = 2_000  # max number of (d+1)-subsets searched exhaustively
 DEFAULT_CONFIDENCE = 1.0 - 1e-9  # RANSAC: chance of drawing one all-inlier subset
 MAX_RANSAC_TRIALS = 100_000
 UNIT_TOLERANCE = 1e-6
-# |det| / product of row norms below this means collinear or coplanar points.
-DEGENERACY_RATIO = 1e-9
 REFIT_ROUNDS = 3
-GAUSS_NEWTON_STEPS = 25
 PROMOTED_CANDIDATES = 4  # sub-threshold candidates refitted per batch when none reach it
 
 
@@ -54,21 +79,6 @@ class NoDecisionReason(enum.StrEnum):
     AMBIGUOUS = "ambiguous"
     TOO_MANY_OUTLIERS = "too_many_outliers"
     DEGENERATE = "degenerate"
-
-
-@dataclass(frozen=True)
-class Sphere:
-    """A circle (d = 2) or sphere (d = 3)."""
-
-    centre: FloatArray
-    radius: float
-
-    def residuals(self, points_m: FloatArray) -> FloatArray:
-        """Signed distance of each point from the surface (positive outside)."""
-        return np.asarray(np.linalg.norm(points_m - self.centre, axis=1) - self.radius)
-
-    def waypoint(self, direction: FloatArray) -> FloatArray:
-        return np.asarray(self.centre + self.radius * direction)
 
 
 @dataclass(frozen=True)
@@ -145,106 +155,6 @@ def solve(
         reason = NoDecisionReason.TOO_MANY_OUTLIERS
         return NoDecision(reason, len(result.inliers), result.method, result.trials)
     return result
-
-
-def spheres_through(subsets_m: FloatArray) -> tuple[FloatArray, FloatArray, BoolArray]:
-    """Exact spheres through each set of d + 1 points, vectorised.
-
-    `subsets_m` has shape (N, d+1, d). Returns centres (N, d), radii (N,) and a mask
-    of the subsets that were well-posed (not collinear or coplanar); the centres and
-    radii of the others are NaN.
-    """
-    anchor = subsets_m[:, 0, :]
-    rel = subsets_m[:, 1:, :] - anchor[:, None, :]  # rows a_i; solve a_i·x = |a_i|²/2
-    half_sq = 0.5 * np.einsum("nij,nij->ni", rel, rel)
-    # Cramer's rule in closed form: far faster than batched LAPACK for 2x2 and 3x3.
-    if rel.shape[1] == 2:
-        a, b = rel[:, 0], rel[:, 1]
-        det = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-        numer = np.stack(
-            [
-                half_sq[:, 0] * b[:, 1] - half_sq[:, 1] * a[:, 1],
-                half_sq[:, 1] * a[:, 0] - half_sq[:, 0] * b[:, 0],
-            ],
-            axis=1,
-        )
-    else:
-        a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
-        bc, ca, ab = np.cross(b, c), np.cross(c, a), np.cross(a, b)
-        det = np.einsum("ni,ni->n", a, bc)
-        numer = half_sq[:, 0:1] * bc + half_sq[:, 1:2] * ca + half_sq[:, 2:3] * ab
-    scale = np.prod(np.linalg.norm(rel, axis=2), axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ok = np.abs(det) > DEGENERACY_RATIO * scale
-        offset = numer / np.where(ok, det, np.nan)[:, None]
-    ok &= np.all(np.isfinite(offset), axis=1)
-    centres = np.where(ok[:, None], anchor + offset, np.nan)
-    radii = np.where(ok, np.sqrt(np.einsum("ni,ni->n", offset, offset)), np.nan)
-    return centres, radii, ok
-
-
-def sphere_through(points_m: npt.ArrayLike) -> Sphere | None:
-    """The exact sphere through d + 1 points, or None when they are degenerate."""
-    subset = np.asarray(points_m, dtype=np.float64)[None, ...]
-    centres, radii, ok = spheres_through(subset)
-    return Sphere(centres[0], float(radii[0])) if ok[0] else None
-
-
-def fit_algebraic(points_m: FloatArray) -> Sphere | None:
-    """Kåsa fit: least squares on |p|² = 2p·c + k, on centred and scaled points."""
-    mean = points_m.mean(axis=0)
-    scale = float(np.abs(points_m - mean).max()) or 1.0
-    local = (points_m - mean) / scale
-    design = np.hstack([2.0 * local, np.ones((len(local), 1))])
-    target = np.einsum("ij,ij->i", local, local)
-    solution, _, rank, _ = np.linalg.lstsq(design, target, rcond=None)
-    if rank < design.shape[1]:
-        return None
-    centre_local = solution[:-1]
-    radius_sq = solution[-1] + centre_local @ centre_local
-    if radius_sq <= 0:
-        return None
-    return Sphere(mean + scale * centre_local, scale * math.sqrt(radius_sq))
-
-
-def refit_geometric(points_m: FloatArray, start: Sphere) -> Sphere:
-    """Geometric least squares (Gauss-Newton on |p - c| - r) from `start`."""
-    centre, radius = start.centre.copy(), start.radius
-    for _ in range(GAUSS_NEWTON_STEPS):
-        diff = points_m - centre
-        dist = np.linalg.norm(diff, axis=1)
-        if np.any(dist == 0):
-            break
-        jacobian = np.hstack([-diff / dist[:, None], -np.ones((len(dist), 1))])
-        step, *_ = np.linalg.lstsq(jacobian, -(dist - radius), rcond=None)
-        centre, radius = centre + step[:-1], radius + float(step[-1])
-        if np.linalg.norm(step) < 1e-9 * max(1.0, abs(radius)):
-            break
-    return Sphere(centre, abs(radius))
-
-
-def fit_least_squares(points_m: FloatArray, start: Sphere | None = None) -> Sphere | None:
-    """Best-fit sphere: algebraic start (unless given), then geometric refinement."""
-    initial = start or fit_algebraic(points_m)
-    if initial is None or len(points_m) < points_m.shape[1] + 1:
-        return initial
-    refined = refit_geometric(points_m, initial)
-    return refined if np.all(np.isfinite(refined.centre)) else initial
-
-
-def support_mask(
-    points_m: FloatArray, centres: FloatArray, radii: FloatArray, tol: float
-) -> BoolArray:
-    """(N, m) mask: report j lies within `tol` of candidate sphere i."""
-    # |p - c|² from one matrix product; compare squared distances with (r ± tol)².
-    dist_sq = (
-        np.einsum("ij,ij->i", points_m, points_m)[None, :]
-        - 2.0 * centres @ points_m.T
-        + np.einsum("ij,ij->i", centres, centres)[:, None]
-    )
-    inner = np.maximum(radii - tol, 0.0) ** 2
-    outer = (radii + tol) ** 2
-    return np.asarray((dist_sq >= inner[:, None]) & (dist_sq <= outer[:, None]))
 
 
 def ransac_trials(points: int, threshold: int, dim: int, confidence: float) -> int:
@@ -326,7 +236,7 @@ class _Search:
         accepted = next((a for a in map(self._refit, fresh) if a is not None), None)
         if accepted is None:
             return self._no_decision(method, trials)
-        quick = _batched_kasa_waypoints(self.points, seen, self.unit)
+        quick = batched_kasa_waypoints(self.points, seen, self.unit)
         distance = np.linalg.norm(quick - accepted.waypoint, axis=1)
         for j in np.flatnonzero(~(distance <= self.ambiguity_m)):  # NaN counts as far
             rival = self._refit(seen[j])
@@ -372,26 +282,6 @@ def _all_subsets(m: int, k: int) -> IntArray:
     )
     index.setflags(write=False)
     return index.reshape(-1, k)
-
-
-def _batched_kasa_waypoints(points: FloatArray, masks: BoolArray, unit: FloatArray) -> FloatArray:
-    """Algebraic (Kåsa) waypoint of every mask at once; NaN where ill-posed."""
-    mean = points.mean(axis=0)
-    scale = float(np.abs(points - mean).max()) or 1.0
-    local = (points - mean) / scale
-    design = np.hstack([2.0 * local, np.ones((len(local), 1))])
-    target = np.einsum("ij,ij->i", local, local)
-    weights = masks.astype(np.float64)
-    normal = np.einsum("kj,ja,jb->kab", weights, design, design)
-    rhs = np.einsum("kj,ja,j->ka", weights, design, target)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ok = np.abs(np.linalg.det(normal)) > 1e-12
-        safe = np.where(ok[:, None, None], normal, np.eye(normal.shape[1]))
-        sol = np.linalg.solve(safe, rhs[..., None])[..., 0]
-        centre = sol[:, :-1]
-        radius = np.sqrt(sol[:, -1] + np.einsum("ka,ka->k", centre, centre))
-    waypoint = mean + scale * (centre + radius[:, None] * unit)
-    return np.where(ok[:, None], waypoint, np.nan)
 
 
 @dataclass(frozen=True)
