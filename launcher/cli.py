@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("launcher.plan_cli", "plan a mission: manifest, secret clues, truth"),
     "sim": ("launcher.sim_cli", "fly a planned mission in the in-process simulator"),
     "experiment": ("launcher.experiment_cli", "run a study (e.g. the paper's Fig. 9 campaign)"),
+    "router": ("launcher.router_cli", "run a Zenoh router (no zenohd needed) until SIGINT/SIGTERM"),
 }
 
 

@@ -59,3 +59,8 @@ def control(mission: str, command: str) -> str:
 
 def adversary(mission: str, channel: str) -> str:
     return f"{ROOT}/{mission}/adv/{channel}"
+
+
+def raw_message(mission: str, step: int, drone: DroneId) -> str:
+    """Where a relayed or undecodable envelope goes (still under `all_messages`)."""
+    return f"{ROOT}/{mission}/s/{step}/raw/{int(drone)}"

@@ -1,0 +1,160 @@
+"""`swarmd`: one drone, one process.
+
+    swarmd --manifest DIR/manifest.json --clue DIR/clues/drone-<i>.json
+           [--zenoh-connect ENDPOINT ...] [--zenoh-listen ENDPOINT] [--mode client|peer]
+           [--no-multicast] [--zenoh-config FILE] [--vehicle kinematic] [--log FILE]
+           [--time-scale X] [--start-wait S] [--lease S]
+
+Exit codes: 0 the mission finished; 1 it aborted (no decision within the retry
+budget); 2 bad usage or input (one line on stderr); 128 + N after signal N (130 for
+SIGINT, 143 for SIGTERM), having closed the session; 70 our own bug (traceback on
+stderr). Start it as a fresh process (the launcher spawns, never forks): a Zenoh
+session must not cross a fork.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import secrets
+import signal
+import sys
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+
+from swarmd.core.messages import DroneId
+from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig
+from swarmd.errors import ConfigError, SwarmError
+from swarmd.hooks import OutgoingHook
+from swarmd.mission import Clue, Manifest, load_clue, load_manifest
+from swarmd.replay import EventLog
+from swarmd.transport import keys
+from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, ZenohBus, zenoh_config
+from swarmd.vehicle import kinematic as _kinematic  # noqa: F401 - registers 'kinematic'
+from swarmd.vehicle.base import VEHICLES, make_vehicle, spec_for
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors become SwarmErrors (one line, exit 2) instead of exits."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise ConfigError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="swarmd", description="one geoswarm drone")
+    p.add_argument("--manifest", type=Path, required=True, help="the mission's manifest.json")
+    p.add_argument("--clue", type=Path, required=True, help="this drone's clues/drone-<i>.json")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("--mode", choices=("client", "peer"), default="client", help="zenoh mode")
+    p.add_argument("--no-multicast", action="store_true", help="disable multicast scouting")
+    p.add_argument(
+        "--zenoh-config", type=Path, help="zenoh JSON5 config (TLS, auth...); its keys win"
+    )
+    p.add_argument("--vehicle", default="kinematic", help="vehicle backend")
+    p.add_argument("--log", type=Path, help="JSON-lines event log to append to")
+    p.add_argument("--time-scale", type=float, default=1.0, help="mission s per wall s")
+    p.add_argument(
+        "--start-wait", type=float, default=30.0, help="wall s to wait for the whole roster"
+    )
+    p.add_argument("--lease", type=float, default=DEFAULT_LEASE_S, help="zenoh link lease, s")
+    return p
+
+
+def main(argv: Sequence[str] | None = None, outgoing: OutgoingHook | None = None) -> int:
+    """Run one drone; returns the exit code (see the module docstring).
+
+    `outgoing` is for `adversary.zombie`, which runs this same entry point with a hook."""
+    try:
+        args = build_parser().parse_args(argv)
+        _check(args)
+        manifest = load_manifest(args.manifest)
+        clue = load_clue(args.clue, manifest)
+        return _run(args, manifest, clue, outgoing)
+    except SwarmError as err:
+        print(f"swarmd: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except Exception:
+        traceback.print_exc()
+        return EXIT_CRASHED
+
+
+def _check(args: argparse.Namespace) -> None:
+    for flag, value in (("--time-scale", args.time_scale), ("--lease", args.lease)):
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"{flag} must be a positive number, got {value}")
+    if not (math.isfinite(args.start_wait) and args.start_wait >= 0):
+        raise ConfigError(f"--start-wait must be a non-negative number, got {args.start_wait}")
+    if args.vehicle not in VEHICLES:
+        known = ", ".join(sorted(VEHICLES))
+        raise ConfigError(f"--vehicle: unknown backend {args.vehicle!r} (known: {known})")
+    for flag, path in (("--manifest", args.manifest), ("--clue", args.clue)):
+        if not path.is_file():
+            raise ConfigError(f"{flag} {path}: no such file")
+    if args.zenoh_config is not None and not args.zenoh_config.is_file():
+        raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
+    if args.log is not None and not args.log.parent.is_dir():
+        raise ConfigError(f"--log {args.log}: directory {args.log.parent} does not exist")
+
+
+def _run(
+    args: argparse.Namespace, manifest: Manifest, clue: Clue, outgoing: OutgoingHook | None
+) -> int:
+    me = DroneId(clue.drone_id)
+    vehicle = make_vehicle(args.vehicle, spec_for(manifest, clue.drone_id, _seed()))
+    config = zenoh_config(
+        args.mode,
+        connect=args.zenoh_connect,
+        listen=args.zenoh_listen,
+        config_file=args.zenoh_config,
+        lease_s=args.lease,
+        multicast=False if args.no_multicast else None,
+    )
+    signals = _catch_signals()
+    log = EventLog(args.log, clue.drone_id)
+    try:
+        subscriptions = [keys.all_messages(manifest.mission_id)]
+        subscriptions.append(keys.all_gnss_emitters(manifest.mission_id))
+        bus = ZenohBus.open(
+            config, manifest.mission_id, me, subscriptions, open_timeout_s=args.start_wait
+        )
+        try:
+            daemon = Daemon(
+                manifest,
+                clue,
+                bus,
+                vehicle,
+                log,
+                config=DaemonConfig(time_scale=args.time_scale, start_wait_s=args.start_wait),
+                outgoing=outgoing,
+            )
+            return daemon.run(lambda: signals[0] if signals else None).code
+        finally:
+            bus.close()
+    finally:
+        log.close()
+
+
+def _catch_signals() -> list[int]:
+    """SIGINT and SIGTERM only append to the returned list; the loop sees it and exits."""
+    caught: list[int] = []
+
+    def on_signal(signo: int, frame: FrameType | None) -> None:
+        caught.append(signo)  # no lock, no I/O: safe whatever the main thread was doing
+
+    for signo in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signo, on_signal)
+    return caught
+
+
+def _seed() -> int:
+    return secrets.randbits(63)  # the vehicle's noise; nothing needs to reproduce it
+
+
+if __name__ == "__main__":
+    sys.exit(main())

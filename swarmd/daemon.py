@@ -1,0 +1,395 @@
+"""The only loop: bus -> codec -> protocol core -> vehicle and bus, for one drone.
+
+Theory of operation
+-------------------
+One thread does everything. Each turn it reads the wall clock and derives mission
+time, now = (monotonic() - t0) · time_scale, then in this order:
+
+  1. membership: a change in `bus.alive()` becomes a `Membership` event;
+  2. the vehicle: `poll(now)` gives `Arrived`/`Fix` events (stamped when they happened);
+  3. the bus: every drained sample is routed by key. RF-environment samples go to the
+     vehicle; protocol envelopes are decoded (a rejection is fed as `Rejected`, so the
+     core counts it by reason), and the envelopes inside an Evidence are decoded too
+     and fed as `Received(relayed=True)`, as in `launcher.sim`; anything else is only
+     shown to the outgoing hook;
+  4. timers: delayed posts and wake-ups of the outgoing hook that fell due;
+  5. a `Tick` once the core's next deadline has passed.
+
+Every action the core returns is carried out at once: `Publish` is signed and put on
+`keys.message(...)` (through the hook, if there is one), `FlyTo` goes to the vehicle,
+the rest is logged. Then the loop sleeps in `bus.wait` until a sample arrives or the
+next thing falls due, never longer than MAX_WAIT_S, so a signal is seen promptly.
+
+Before the mission starts the daemon waits (wall seconds) until every roster
+member's liveliness token is present or `start_wait_s` passes; samples that arrive
+meanwhile are kept and fed after `Node.start`. After DONE or ABORTED it lingers
+`linger_s` (wall) so its last messages get out, then returns. The bus is closed on
+every way out, exceptions included.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import os
+import secrets
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgpack
+import numpy as np
+
+from swarmd import codec
+from swarmd.core import events as ev
+from swarmd.core.messages import DroneId, Evidence, Message, phase_of
+from swarmd.core.node import Node, Phase
+from swarmd.crypto import Signer
+from swarmd.errors import PeerMisbehaved
+from swarmd.hooks import HookOutput, OutgoingHook, Post, WakeAfter
+from swarmd.mission import Clue, Manifest, protocol_params
+from swarmd.replay import EventLog
+from swarmd.transport import keys
+from swarmd.transport.base import Bus
+from swarmd.vehicle import rf
+from swarmd.vehicle.base import Vehicle
+
+EXIT_FINISHED = 0
+EXIT_ABORTED = 1
+EXIT_CRASHED = 70  # EX_SOFTWARE: our own bug; the traceback is on stderr
+MAX_WAIT_S = 0.05  # wall: the longest the loop sleeps, so signals are seen promptly
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    """Run options. Mission seconds run `time_scale` times faster than wall seconds."""
+
+    time_scale: float = 1.0
+    start_wait_s: float = 30.0  # wall
+    linger_s: float = 1.0  # wall
+    telemetry_period_s: float = 0.25  # wall
+
+
+@dataclass(frozen=True)
+class ExitStatus:
+    """How the daemon ended: the process exit code and why."""
+
+    code: int
+    reason: str
+
+
+@dataclass(order=True)
+class _Timer:
+    due_s: float
+    seq: int
+    item: HookOutput = field(compare=False)
+
+
+class Daemon:
+    """One drone: the protocol core joined to a bus and a vehicle (see the module doc)."""
+
+    def __init__(
+        self,
+        manifest: Manifest,
+        clue: Clue,
+        bus: Bus,
+        vehicle: Vehicle,
+        log: EventLog,
+        *,
+        config: DaemonConfig | None = None,
+        outgoing: OutgoingHook | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        self.manifest, self.bus, self.vehicle, self.log = manifest, bus, vehicle, log
+        self.config = config or DaemonConfig()
+        self.outgoing, self.clock = outgoing, clock
+        self.me = DroneId(clue.drone_id)
+        self.mission = manifest.mission_id
+        offsets = tuple(step.offset_enu_m for step in clue.steps)
+        # The core's RNG draws the commit nonces, so it is seeded from the OS, not logged.
+        rng = rng or np.random.default_rng(secrets.randbits(128))
+        self.node = Node(protocol_params(manifest), self.me, offsets, rng)
+        self.signer = Signer.from_hex(clue.private_key)
+        self.decoder = codec.Decoder.from_manifest(manifest)
+        self.roster = self.node.params.roster
+        self._prefix_msg = keys.all_messages(self.mission).removesuffix("**")
+        self._prefix_rf = keys.all_gnss_emitters(self.mission).removesuffix("*")
+        self._created_wall = clock()
+        self.t0: float | None = None
+        self.status: ExitStatus | None = None
+        self._linger_until = 0.0
+        self._early: list[tuple[str, bytes]] = []
+        self._timers: list[_Timer] = []
+        self._seq = itertools.count()
+        self._alive: frozenset[DroneId] = frozenset()
+        self._shown: tuple[int, int, str] | None = None
+        self._next_telemetry = 0.0
+
+    # ---- the loop -------------------------------------------------------------------------
+
+    def run(self, should_stop: Callable[[], int | None] = lambda: None) -> ExitStatus:
+        """Run until the mission ends (and the linger passes) or `should_stop()` returns
+        a signal number; always closes the bus and logs `exit`."""
+        status = ExitStatus(EXIT_CRASHED, "crashed")
+        try:
+            while True:
+                signo = should_stop()
+                if signo is not None:
+                    status = ExitStatus(128 + signo, f"signal {signal.Signals(signo).name}")
+                    break
+                done = self.turn()
+                if done is not None:
+                    status = done
+                    break
+                self.bus.wait(self.wait_s())
+        except BaseException as err:
+            status = ExitStatus(EXIT_CRASHED, f"crashed: {type(err).__name__}: {err}")
+            raise
+        finally:
+            self._log_exit(status)
+            self.bus.close()
+        return status
+
+    def turn(self) -> ExitStatus | None:
+        """One non-blocking pass of the loop; the exit status once it is time to exit."""
+        wall = self.clock()
+        if self.t0 is None:
+            self._early.extend(self.bus.drain())
+            waited = wall - self._created_wall
+            if self.roster <= self.bus.alive() or waited >= self.config.start_wait_s:
+                self._start(wall, waited)
+            return None
+        if self.status is not None:
+            self.bus.drain()  # lingering: our last messages are going out; theirs are moot
+            return self.status if wall >= self._linger_until else None
+        now = self.mission_time(wall)
+        self._check_membership(now)
+        for event in self.vehicle.poll(now):
+            self._feed(event)
+        for key, payload in self.bus.drain():
+            self._receive(key, payload, now)
+        self._fire_timers(now)
+        deadline = self.node.next_deadline()
+        if deadline is not None and now >= deadline:
+            self._feed(ev.Tick(now))
+        self._telemetry(wall, now)
+        self._check_end(wall)
+        return None
+
+    def wait_s(self) -> float:
+        """How long (wall) the loop may sleep before something falls due."""
+        wall = self.clock()
+        if self.t0 is None or self.status is not None:
+            return MAX_WAIT_S
+        now = self.mission_time(wall)
+        due = [now + self.vehicle.poll_interval_s]
+        deadline = self.node.next_deadline()
+        if deadline is not None:
+            due.append(deadline)
+        if self._timers:
+            due.append(self._timers[0].due_s)
+        wait = (min(due) - now) / self.config.time_scale
+        return max(0.0, min(wait, self._next_telemetry - wall, MAX_WAIT_S))
+
+    def mission_time(self, wall: float) -> float:
+        """Mission seconds at wall-clock reading `wall` (0 until the mission starts)."""
+        return 0.0 if self.t0 is None else (wall - self.t0) * self.config.time_scale
+
+    # ---- start and end ----------------------------------------------------------------------
+
+    def _start(self, wall: float, waited_s: float) -> None:
+        self.t0 = wall
+        alive = self.bus.alive()
+        self.log.write(
+            "start",
+            0.0,
+            mission_id=self.mission,
+            drone=int(self.me),
+            pid=os.getpid(),
+            time_scale=self.config.time_scale,
+            roster=sorted(int(d) for d in self.roster),
+            alive=sorted(int(d) for d in alive),
+            waited_s=round(waited_s, 3),
+        )
+        self._apply(self.node.start(0.0), 0.0)
+        self._check_membership(0.0)
+        early, self._early = self._early, []
+        for key, payload in early:
+            self._receive(key, payload, 0.0)
+
+    def _check_end(self, wall: float) -> None:
+        if self.node.phase is Phase.DONE:
+            self.status = ExitStatus(EXIT_FINISHED, "finished")
+        elif self.node.phase is Phase.ABORTED:
+            self.status = ExitStatus(EXIT_ABORTED, "aborted")
+        if self.status is not None:
+            self._linger_until = wall + self.config.linger_s
+
+    def _log_exit(self, status: ExitStatus) -> None:
+        self.log.write(
+            "exit",
+            self.mission_time(self.clock()),
+            code=status.code,
+            reason=status.reason,
+            rejections=dict(sorted(self.node.rejections.items())),
+            queue_overflow=int(getattr(self.bus, "overflow", 0)),
+        )
+
+    # ---- input --------------------------------------------------------------------------------
+
+    def _check_membership(self, now: float) -> None:
+        alive = self.bus.alive()
+        if alive != self._alive:
+            self._alive = alive
+            self.log.write("membership", now, alive=sorted(int(d) for d in alive))
+            self._feed(ev.Membership(now, alive))
+
+    def _receive(self, key: str, payload: bytes, now: float) -> None:
+        if key.startswith(self._prefix_rf):
+            try:
+                self.vehicle.sense_rf(rf.decode(payload), now)
+            except rf.RFFormatError:
+                self._feed(ev.Rejected(now, "bad_rf"))
+            return
+        if not key.startswith(self._prefix_msg):
+            if self.outgoing is not None:
+                self.outgoing.observe(key, payload, None, now)
+            return
+        message = self._decode(payload, now)
+        if self.outgoing is not None:
+            self.outgoing.observe(key, payload, message, now)
+        if message is None:
+            return
+        self._feed(ev.Received(now, message, payload))
+        if isinstance(message, Evidence):
+            for inner in message.envelopes:
+                quoted = self._decode(inner, now)
+                if quoted is not None:
+                    self._feed(ev.Received(now, quoted, inner, relayed=True))
+
+    def _decode(self, payload: bytes, now: float) -> Message | None:
+        try:
+            return self.decoder.decode(payload)
+        except PeerMisbehaved as err:
+            self._feed(ev.Rejected(now, err.reason))
+            return None
+
+    def _feed(self, event: ev.Event) -> None:
+        self._apply(self.node.handle(event), event.now)
+
+    # ---- output -------------------------------------------------------------------------------
+
+    def _apply(self, actions: list[ev.Action], now: float) -> None:
+        for action in actions:
+            if isinstance(action, ev.Publish):
+                self._publish(action.message, now)
+            elif isinstance(action, ev.FlyTo):
+                self.vehicle.goto(action.target_enu_m)
+                self.log.write("fly", now, step=action.step, target_enu_m=list(action.target_enu_m))
+            else:
+                self._log_action(action, now)
+        self._log_phase(now)
+
+    def _log_action(self, action: ev.Action, now: float) -> None:
+        if isinstance(action, ev.Decided):
+            self.log.write("decided", now, **_decided_fields(action))
+        elif isinstance(action, ev.Abstained):
+            self.log.write(
+                "abstained",
+                now,
+                step=action.step,
+                attempt=action.attempt,
+                reason=action.reason,
+                reports=_reports(action.reports),
+                threshold=action.threshold,
+            )
+        elif isinstance(action, ev.Withdrew):
+            fields = {"step": action.step, "attempt": action.attempt, "reason": action.reason}
+            self.log.write("withdrew", now, **fields)
+        elif isinstance(action, ev.Excluded):
+            fields = {"step": self.node.step, "drone": int(action.drone), "reason": action.reason}
+            self.log.write("excluded", now, **fields)
+        elif isinstance(action, ev.Aborted):
+            self.log.write("aborted", now, step=action.step, reason=action.reason)
+        elif isinstance(action, ev.Finished):
+            self.log.write("finished", now, waypoint_enu_m=list(action.waypoint_enu_m))
+
+    def _log_phase(self, now: float) -> None:
+        shown = (self.node.step, self.node.attempt, self.node.phase.value)
+        if shown != self._shown:
+            self._shown = shown
+            self.log.write("phase", now, step=shown[0], attempt=shown[1], phase=shown[2])
+
+    def _publish(self, message: Message, now: float) -> None:
+        if self.outgoing is None:
+            self._post(Post(message))
+        else:
+            self._schedule(self.outgoing.outgoing(message, self.node, now), now)
+
+    def _schedule(self, outputs: list[HookOutput], now: float) -> None:
+        for item in outputs:
+            delay_s = item.after_s if isinstance(item, WakeAfter) else item.delay_s
+            if delay_s > 0 or isinstance(item, WakeAfter):
+                heapq.heappush(self._timers, _Timer(now + delay_s, next(self._seq), item))
+            else:
+                self._post(item)
+
+    def _fire_timers(self, now: float) -> None:
+        while self._timers and self._timers[0].due_s <= now:
+            item = heapq.heappop(self._timers).item
+            if isinstance(item, Post):
+                self._post(item)
+            elif self.outgoing is not None:
+                self._schedule(self.outgoing.wake(self.node, now), now)
+
+    def _post(self, post: Post) -> None:
+        if isinstance(post.payload, bytes):
+            self.bus.publish(post.key or self._key_of(post.payload), post.payload)
+            return
+        h = post.payload.header
+        key = post.key or keys.message(self.mission, h.step, phase_of(post.payload), h.sender)
+        self.bus.publish(key, codec.encode(post.payload, self.signer))
+
+    def _key_of(self, envelope: bytes) -> str:
+        try:
+            m = self.decoder.decode(envelope)
+        except PeerMisbehaved:
+            return keys.raw_message(self.mission, self.node.step, self.me)
+        return keys.message(self.mission, m.header.step, phase_of(m), m.header.sender)
+
+    def _telemetry(self, wall: float, now: float) -> None:
+        if wall < self._next_telemetry:
+            return
+        self._next_telemetry = wall + self.config.telemetry_period_s
+        report = {
+            "drone": int(self.me),
+            "step": self.node.step,
+            "attempt": self.node.attempt,
+            "phase": self.node.phase.value,
+            "pos_enu_m": list(self.vehicle.position_enu_m),
+            "t_mission": now,
+        }
+        self.bus.publish(keys.telemetry(self.mission, self.me), msgpack.packb(report))
+
+
+def _reports(reports: ev.Reports) -> list[list[Any]]:
+    return [[int(d), list(pos)] for d, pos in reports]
+
+
+def _decided_fields(action: ev.Decided) -> dict[str, Any]:
+    return {
+        "step": action.step,
+        "attempt": action.attempt,
+        "waypoint_enu_m": list(action.waypoint_enu_m),
+        "inliers": [int(d) for d in action.inliers],
+        "outliers": [int(d) for d in action.outliers],
+        "adopted": action.adopted,
+        "reports": _reports(action.reports),
+        "threshold": action.threshold,
+    }
+
+
+__all__ = ["EXIT_ABORTED", "EXIT_CRASHED", "EXIT_FINISHED", "Daemon", "DaemonConfig", "ExitStatus"]

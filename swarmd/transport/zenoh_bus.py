@@ -1,0 +1,249 @@
+"""The live message bus over Eclipse Zenoh: the only module that imports zenoh.
+
+Theory of operation
+-------------------
+Zenoh runs its callbacks on its own threads. Ours only append `(key, payload)` to a
+bounded deque and set an event, so nothing ever blocks the link; the daemon's single
+loop `wait`s on the event and `drain`s. When the deque is full the oldest sample is
+dropped and counted (`overflow`, reported in the daemon's exit log).
+
+Membership is Zenoh liveliness: each drone declares `keys.alive(mission, me)` and
+subscribes to `keys.all_alive(mission)` with history, so tokens present before we
+joined are reported too. A killed process's token goes at once (its TCP link closes);
+a frozen or cut-off one goes when its link lease expires, so every node of a mission,
+routers included, should run the short lease `zenoh_config` sets (1 s by default).
+
+In client mode the router is our only link. When it is lost every remote token
+vanishes at once, which says nothing about the drones, only about us; so while no
+router is connected `alive()` keeps the last view, and for `rejoin_grace_s` after
+reconnecting it only adds drones (they re-declare one by one as they reconnect).
+In peer mode a lost peer is a lost peer, and the view follows the tokens.
+
+`close()` undeclares the subscribers and the token, then closes the session: with
+callback subscribers left declared, a process can hang on exit and keep its token.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import threading
+import time
+from collections import deque
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from swarmd.core.messages import DroneId
+from swarmd.errors import ConfigError, TransportError
+from swarmd.transport import keys
+
+DEFAULT_LEASE_S = 1.0
+DEFAULT_QUEUE_LIMIT = 65_536
+DEFAULT_REJOIN_GRACE_S = 3.0
+OPEN_RETRY_S = 0.2
+MODES = ("client", "peer", "router")
+# Reconnect to a restarted router quickly (zenoh's default starts at 1 s, up to 4 s).
+RECONNECT_RETRY = "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}"
+
+
+def zenoh_config(
+    mode: str,
+    *,
+    connect: Sequence[str] = (),
+    listen: Sequence[str] = (),
+    config_file: Path | None = None,
+    lease_s: float = DEFAULT_LEASE_S,
+    multicast: bool | None = None,
+) -> zenoh.Config:
+    """A zenoh.Config for one geoswarm node.
+
+    Precedence: `config_file` (JSON5, e.g. with TLS or user-password authentication)
+    is loaded first and passed through untouched. Each of our settings (mode, connect
+    and listen endpoints, multicast scouting, link lease, reconnect period) is then
+    applied only where the file leaves that key at zenoh's built-in default, so a key
+    the file sets always wins over a flag. (A file that sets a key to exactly zenoh's
+    default value cannot be told apart from one that leaves it out.)
+    Empty `connect`/`listen` and `multicast=None` mean "no opinion".
+    """
+    if mode not in MODES:
+        raise ConfigError(f"zenoh mode must be one of {', '.join(MODES)}, not {mode!r}")
+    if not lease_s > 0:
+        raise ConfigError(f"lease must be positive, got {lease_s}")
+    config = _load(config_file)
+    default = zenoh.Config()
+    ours: dict[str, Any] = {
+        "mode": mode,
+        "transport/link/tx/lease": round(lease_s * 1000),
+        "connect/retry": RECONNECT_RETRY,
+    }
+    if connect:
+        ours["connect/endpoints"] = list(connect)
+    if listen:
+        ours["listen/endpoints"] = list(listen)
+    if multicast is not None:
+        ours["scouting/multicast/enabled"] = multicast
+    for key, value in ours.items():
+        if config.get_json(key) == default.get_json(key):
+            text = value if isinstance(value, str) and value.startswith("{") else json.dumps(value)
+            _insert(config, key, text)
+    return config
+
+
+def _load(config_file: Path | None) -> zenoh.Config:
+    if config_file is None:
+        return zenoh.Config()
+    if not config_file.is_file():
+        raise ConfigError(f"--zenoh-config {config_file}: no such file")
+    try:
+        return zenoh.Config.from_file(str(config_file))
+    except zenoh.ZError as err:
+        raise ConfigError(f"--zenoh-config {config_file}: {err}") from None
+
+
+def _insert(config: zenoh.Config, key: str, json5: str) -> None:
+    try:
+        config.insert_json5(key, json5)
+    except zenoh.ZError as err:
+        raise ConfigError(f"zenoh config {key} = {json5}: {err}") from None
+
+
+class ZenohBus:
+    """`swarmd.transport.base.Bus` over one Zenoh session, for drone `me`."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        mission: str,
+        me: DroneId,
+        subscriptions: Sequence[str],
+        *,
+        client_mode: bool,
+        queue_limit: int = DEFAULT_QUEUE_LIMIT,
+        rejoin_grace_s: float = DEFAULT_REJOIN_GRACE_S,
+    ) -> None:
+        self.session, self.mission, self.me = session, mission, me
+        self.client_mode, self.rejoin_grace_s = client_mode, rejoin_grace_s
+        self.queue: deque[tuple[str, bytes]] = deque(maxlen=queue_limit)
+        self.overflow = 0
+        self._lock = threading.Lock()
+        self._ready = threading.Event()
+        self._present: set[DroneId] = set()
+        self._view: frozenset[DroneId] = frozenset({me})
+        self._holding = False
+        self._grace_until = 0.0
+        self._closed = False
+        self._token = session.liveliness().declare_token(keys.alive(mission, me))
+        self._subscribers: list[zenoh.Subscriber[None]] = [
+            session.liveliness().declare_subscriber(
+                keys.all_alive(mission), self._on_token, history=True
+            ),
+            *(
+                session.declare_subscriber(k, self._on_sample, allowed_origin=zenoh.Locality.REMOTE)
+                for k in subscriptions
+            ),
+        ]
+
+    @classmethod
+    def open(
+        cls,
+        config: zenoh.Config,
+        mission: str,
+        me: DroneId,
+        subscriptions: Sequence[str],
+        *,
+        open_timeout_s: float = 10.0,
+        queue_limit: int = DEFAULT_QUEUE_LIMIT,
+    ) -> ZenohBus:
+        """Open a session (retrying until `open_timeout_s`, wall) and declare everything.
+
+        Raises TransportError if no session could be opened (e.g. no router reachable)."""
+        deadline = time.monotonic() + open_timeout_s
+        while True:
+            try:
+                session = zenoh.open(config)
+                break
+            except zenoh.ZError as err:
+                if time.monotonic() >= deadline:
+                    raise TransportError(f"cannot open a zenoh session: {err}") from None
+                time.sleep(OPEN_RETRY_S)  # not in a callback: the loop has not started yet
+        try:
+            client = json.loads(config.get_json("mode")) == "client"
+            return cls(
+                session, mission, me, subscriptions, client_mode=client, queue_limit=queue_limit
+            )
+        except BaseException:
+            session.close()  # type: ignore[no-untyped-call]
+            raise
+
+    # ---- zenoh callbacks: enqueue and signal, nothing else ------------------------------
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        item = (str(sample.key_expr), sample.payload.to_bytes())
+        with self._lock:
+            if len(self.queue) == self.queue.maxlen:
+                self.overflow += 1  # the deque drops its oldest sample
+            self.queue.append(item)
+        self._ready.set()
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        drone = keys.drone_of_alive_key(str(sample.key_expr))
+        if drone is None:
+            return
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._present.add(drone)
+            else:
+                self._present.discard(drone)
+        self._ready.set()
+
+    # ---- the Bus protocol ---------------------------------------------------------------
+
+    def publish(self, key: str, payload: bytes) -> None:
+        """Put `payload` on `key` (congestion control DROP: never blocks)."""
+        try:
+            self.session.put(key, payload)
+        except zenoh.ZError as err:
+            raise TransportError(f"publish on {key}: {err}") from None
+
+    def drain(self) -> list[tuple[str, bytes]]:
+        with self._lock:
+            items = list(self.queue)
+            self.queue.clear()
+        return items
+
+    def wait(self, timeout_s: float) -> None:
+        self._ready.wait(max(0.0, timeout_s))
+        self._ready.clear()  # before the drain that follows, so no arrival is missed
+
+    def alive(self) -> frozenset[DroneId]:
+        with self._lock:
+            current = frozenset(self._present) | {self.me}
+        now = time.monotonic()
+        if self.client_mode and not self.session.info.routers_zid():
+            self._holding = True  # no router: we know nothing new about the others
+            return self._view
+        if self._holding:
+            self._holding, self._grace_until = False, now + self.rejoin_grace_s
+        self._view = self._view | current if now < self._grace_until else current
+        return self._view
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        # ZError: already gone with the session, nothing left to release.
+        for subscriber in self._subscribers:
+            with contextlib.suppress(zenoh.ZError):
+                subscriber.undeclare()  # type: ignore[no-untyped-call]
+        with contextlib.suppress(zenoh.ZError):
+            self._token.undeclare()  # type: ignore[no-untyped-call]
+        self.session.close()  # type: ignore[no-untyped-call]
+
+    @property
+    def connected(self) -> bool:
+        """Whether this session has at least one router or peer link right now."""
+        info = self.session.info
+        return bool(info.routers_zid() or info.peers_zid())

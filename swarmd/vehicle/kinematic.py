@@ -1,0 +1,197 @@
+"""The built-in vehicle: a point mass with speed and acceleration limits, and a GNSS model.
+
+What is modelled
+----------------
+Flight. The vehicle steers its *believed* position (its navigation solution) to the
+target: the commanded velocity points at the target with speed min(v_max, sqrt(2·a·d)),
+so it brakes to arrive, and the velocity changes by at most a·dt per integration step.
+v_max is the manifest's `cruise_speed_m_s`; a is `max_accel_m_s2`. Flight is integrated
+in mission seconds, so a time scale (the daemon's clock) speeds everything up alike.
+`Arrived` is reported once per target, when the believed position is within the
+manifest's arrival tolerance.
+
+GNSS. Every `fix_period_s` the receiver produces a fix = believed position + bias +
+white noise. The bias is drawn N(0, σ²) per axis on every `goto` (one bias per leg, as
+the simulator draws one per measurement) and the white noise is N(0, (0.25σ)²) per fix.
+Each fix is independently lost with probability `fix_loss`.
+
+RF environment (`swarmd.vehicle.rf`). A drone whose *true* position is within range of
+a jammer gets no fixes at all. Within range of a spoofer it is captured: from the
+moment of capture its believed position runs away from the truth at the spoofer's
+`drift` velocity (capped at `max`). Because the vehicle navigates on what it believes,
+it is physically pulled the opposite way while it thinks it holds its target, and its
+fixes report that believed position. Leaving the spoofer's range (or the spoofer
+switching off) ends the capture: the offset snaps back to zero. While jammed the
+vehicle dead-reckons without error (no inertial drift is modelled).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarmd.core import events as ev
+from swarmd.core.geometry import FloatArray
+from swarmd.vehicle.base import VehicleEvent, VehicleSpec, register
+from swarmd.vehicle.rf import Emitter
+
+WHITE_NOISE_FRACTION = 0.25  # white fix noise, as a fraction of σ (as in launcher.sim)
+
+
+@dataclass(frozen=True)
+class KinematicOptions:
+    max_accel_m_s2: float = 4.0
+    fix_period_s: float = 0.2
+    fix_loss: float = 0.0  # probability that one fix is missing
+    dt_s: float = 0.05  # integration step, mission seconds
+
+
+class KinematicVehicle:
+    """Point-mass flight and GNSS model for one drone (see the module docstring)."""
+
+    def __init__(
+        self,
+        spec: VehicleSpec,
+        rng: np.random.Generator,
+        options: KinematicOptions | None = None,
+    ) -> None:
+        self.spec = spec
+        self.options = options or KinematicOptions()
+        self.rng = rng
+        self.true_pos = np.array(spec.launch_enu_m, dtype=np.float64)
+        self.velocity = np.zeros(spec.dim)
+        self.target = self.true_pos.copy()
+        self.arrived = True
+        self.bias = self._draw_bias()
+        self.emitters: dict[str, Emitter] = {}
+        self.captured_at: dict[str, float] = {}  # spoofer id -> mission time of capture
+        self.t_s = 0.0
+        self.next_fix_s = self.options.fix_period_s
+
+    # ---- the Vehicle protocol ---------------------------------------------------------
+
+    @property
+    def position_enu_m(self) -> tuple[float, ...]:
+        return _tuple(self.true_pos + self.spoof_offset())
+
+    @property
+    def true_position_enu_m(self) -> tuple[float, ...]:
+        return _tuple(self.true_pos)
+
+    @property
+    def poll_interval_s(self) -> float:
+        return self.options.fix_period_s
+
+    def goto(self, target_enu_m: tuple[float, ...]) -> None:
+        self.target = np.array(target_enu_m, dtype=np.float64)
+        self.arrived = False
+        self.bias = self._draw_bias()
+
+    def poll(self, now_s: float) -> list[VehicleEvent]:
+        out: list[VehicleEvent] = []
+        while self.t_s < now_s:
+            until = min(now_s, self.t_s + self.options.dt_s, self.next_fix_s)
+            self._integrate(until - self.t_s)
+            self.t_s = until
+            self._update_capture()
+            if not self.arrived and self._distance_to_target() <= self.spec.arrival_tolerance_m:
+                self.arrived = True
+                out.append(ev.Arrived(self.t_s))
+            if self.t_s >= self.next_fix_s:
+                self.next_fix_s += self.options.fix_period_s
+                fix = self._fix()
+                if fix is not None:
+                    out.append(ev.Fix(self.t_s, fix))
+        return out
+
+    def sense_rf(self, emitter: Emitter, now_s: float) -> None:
+        if len(emitter.pos_enu_m) != self.spec.dim:
+            return  # an emitter for another dimension cannot be placed in our frame
+        if not emitter.on:
+            self.emitters.pop(emitter.emitter_id, None)
+        else:
+            self.emitters[emitter.emitter_id] = emitter
+        self._update_capture()
+
+    # ---- flight -------------------------------------------------------------------------
+
+    def _integrate(self, dt_s: float) -> None:
+        if dt_s <= 0:
+            return
+        to_target = self.target - (self.true_pos + self.spoof_offset())
+        distance = float(np.linalg.norm(to_target))
+        accel = self.options.max_accel_m_s2
+        speed = min(self.spec.cruise_speed_m_s, math.sqrt(2.0 * accel * distance))
+        wanted = to_target / distance * speed if distance > 0 else np.zeros_like(to_target)
+        change = wanted - self.velocity
+        limit = accel * dt_s
+        norm = float(np.linalg.norm(change))
+        if norm > limit:
+            change *= limit / norm
+        self.velocity = self.velocity + change
+        step = self.velocity * dt_s
+        if float(np.linalg.norm(step)) >= distance:
+            # Would overshoot this step: land on the target (what the controller steers
+            # to is the believed position, so the true position lands target - offset).
+            self.true_pos = self.true_pos + to_target
+            self.velocity = np.zeros_like(self.velocity)
+        else:
+            self.true_pos = self.true_pos + step
+
+    def _distance_to_target(self) -> float:
+        return float(np.linalg.norm(self.target - (self.true_pos + self.spoof_offset())))
+
+    # ---- GNSS and RF --------------------------------------------------------------------
+
+    def jammed(self) -> bool:
+        """Whether a jammer covers the vehicle's true position."""
+        here = _tuple(self.true_pos)
+        return any(e.kind == "jam" and e.covers(here) for e in self.emitters.values())
+
+    def spoof_offset(self) -> FloatArray:
+        """Believed minus true position: the sum of every active capture's offset."""
+        total = np.zeros(self.spec.dim)
+        for emitter_id, since in self.captured_at.items():
+            e = self.emitters[emitter_id]
+            drift = np.array(e.drift_enu_m_s or (0.0,) * self.spec.dim, dtype=np.float64)
+            offset = drift * max(0.0, self.t_s - since)
+            norm = float(np.linalg.norm(offset))
+            if 0 < e.max_offset_m < norm:
+                offset *= e.max_offset_m / norm  # max 0 means uncapped
+            total += offset
+        return total
+
+    def _update_capture(self) -> None:
+        here = _tuple(self.true_pos)
+        for emitter_id in list(self.captured_at):
+            e = self.emitters.get(emitter_id)
+            if e is None or not e.covers(here):
+                del self.captured_at[emitter_id]  # out of range: real signals are back
+        for e in self.emitters.values():
+            fits = len(e.drift_enu_m_s) in (0, self.spec.dim)
+            if (
+                e.kind == "spoof"
+                and fits
+                and e.covers(here)
+                and e.emitter_id not in self.captured_at
+            ):
+                self.captured_at[e.emitter_id] = self.t_s
+
+    def _fix(self) -> tuple[float, ...] | None:
+        if self.jammed() or self.rng.random() < self.options.fix_loss:
+            return None
+        sigma = self.spec.sigma_m
+        noise = self.rng.normal(scale=WHITE_NOISE_FRACTION * sigma, size=self.spec.dim)
+        return _tuple(self.true_pos + self.spoof_offset() + self.bias + noise)
+
+    def _draw_bias(self) -> FloatArray:
+        return np.asarray(self.rng.normal(scale=self.spec.sigma_m, size=self.spec.dim))
+
+
+def _tuple(vec: FloatArray) -> tuple[float, ...]:
+    return tuple(float(x) for x in vec)
+
+
+register("kinematic", KinematicVehicle)
