@@ -23,6 +23,7 @@ EXIT_USAGE = 2
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("launcher.demo_cli", "plan and fly a small demo mission with two colluding zombies"),
     "plan": ("launcher.plan_cli", "plan a mission: manifest, secret clues, truth"),
+    "run": ("launcher.run_cli", "fly a planned mission as real processes over Zenoh"),
     "sim": ("launcher.sim_cli", "fly a planned mission in the in-process simulator"),
     "experiment": ("launcher.experiment_cli", "run a study (e.g. the paper's Fig. 9 campaign)"),
     "router": ("launcher.router_cli", "run a Zenoh router (no zenohd needed) until SIGINT/SIGTERM"),
