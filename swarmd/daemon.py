@@ -127,6 +127,7 @@ class Daemon:
         self._alive: frozenset[DroneId] = frozenset()
         self._shown: tuple[int, int, str] | None = None
         self._next_telemetry = 0.0
+        self._shut = False
 
     # ---- the loop -------------------------------------------------------------------------
 
@@ -149,9 +150,15 @@ class Daemon:
             status = ExitStatus(EXIT_CRASHED, f"crashed: {type(err).__name__}: {err}")
             raise
         finally:
-            self._log_exit(status)
-            self.bus.close()
+            self.shutdown(status)
         return status
+
+    def shutdown(self, status: ExitStatus) -> None:
+        """Log `exit` with `status` and close the bus (what `run` does on its way out)."""
+        if not self._shut:
+            self._shut = True
+            self._log_exit(status)
+        self.bus.close()
 
     def turn(self) -> ExitStatus | None:
         """One non-blocking pass of the loop; the exit status once it is time to exit."""
@@ -310,7 +317,12 @@ class Daemon:
             fields = {"step": action.step, "attempt": action.attempt, "reason": action.reason}
             self.log.write("withdrew", now, **fields)
         elif isinstance(action, ev.Excluded):
-            fields = {"step": self.node.step, "drone": int(action.drone), "reason": action.reason}
+            # "drone" stays the logger's id, as on every line; the peer is "excluded".
+            fields = {
+                "step": self.node.step,
+                "excluded": int(action.drone),
+                "reason": action.reason,
+            }
             self.log.write("excluded", now, **fields)
         elif isinstance(action, ev.Aborted):
             self.log.write("aborted", now, step=action.step, reason=action.reason)

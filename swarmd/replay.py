@@ -10,7 +10,7 @@ seconds; 0 before the mission clock starts), `drone`, `event` and the event's fi
               reports [[id, [x, y(, z)]], ...], threshold
   abstained   step, attempt, reason, reports, threshold
   withdrew    step, attempt, reason
-  excluded    step, drone, reason      (here `drone` is the excluded one)
+  excluded    step, excluded, reason   (`excluded` is the peer; `drone` is still us)
   aborted     step, reason
   finished    waypoint_enu_m
   membership  alive

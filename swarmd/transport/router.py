@@ -1,21 +1,18 @@
 """A Zenoh router as a Python process (`mode: router`), for hosts without `zenohd`.
 
-Clients connect to it and it routes between them; it also holds no application
-state, so a restarted router on the same endpoint is rejoined by every client (they
-retry their connect endpoints, see `zenoh_bus.RECONNECT_RETRY`).
+Clients connect to it and it routes between them. It holds no application state, so
+a restarted router on the same endpoint is rejoined by every client: they keep
+retrying their connect endpoints (`zenoh_bus.RECONNECT_RETRY`) and re-declare their
+tokens and subscriptions on the new link.
 """
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import zenoh
-
-from swarmd.errors import TransportError
-from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, zenoh_config
+from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, ZenohConfig, router_session, zenoh_config
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 STOP_POLL_S = 0.2
@@ -27,7 +24,7 @@ def router_config(
     config_file: Path | None = None,
     lease_s: float = DEFAULT_LEASE_S,
     multicast: bool | None = None,
-) -> zenoh.Config:
+) -> ZenohConfig:
     """The router's config: `zenoh_config` in router mode (same precedence rules)."""
     return zenoh_config(
         "router", listen=listen, config_file=config_file, lease_s=lease_s, multicast=multicast
@@ -35,26 +32,12 @@ def router_config(
 
 
 def run_router(
-    config: zenoh.Config, should_stop: Callable[[], bool], ready: Callable[[list[str]], None]
+    config: ZenohConfig, should_stop: Callable[[], bool], ready: Callable[[list[str]], None]
 ) -> None:
     """Route until `should_stop()`; `ready(listen endpoints)` once the listeners are bound.
 
-    Raises TransportError if the session cannot be opened (e.g. the port is taken)."""
-    try:
-        session = zenoh.open(config)
-    except zenoh.ZError as err:
-        raise TransportError(f"cannot start the router: {err}") from None
-    try:
-        endpoints = _endpoints(config)
+    Raises TransportError if the router cannot start (e.g. the port is taken)."""
+    with router_session(config) as endpoints:
         ready(endpoints)
         while not should_stop():
-            time.sleep(STOP_POLL_S)
-    finally:
-        session.close()  # type: ignore[no-untyped-call]
-
-
-def _endpoints(config: zenoh.Config) -> list[str]:
-    value = json.loads(config.get_json("listen/endpoints"))
-    if isinstance(value, dict):  # zenoh's per-mode default
-        value = value.get("router", [])
-    return [str(e) for e in value]
+            time.sleep(STOP_POLL_S)  # a signal handler sets the flag; sleep resumes after it

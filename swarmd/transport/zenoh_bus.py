@@ -30,7 +30,7 @@ import json
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -90,6 +90,27 @@ def zenoh_config(
             text = value if isinstance(value, str) and value.startswith("{") else json.dumps(value)
             _insert(config, key, text)
     return config
+
+
+ZenohConfig = zenoh.Config  # for modules that pass configs along without importing zenoh
+
+
+@contextlib.contextmanager
+def router_session(config: zenoh.Config) -> Iterator[list[str]]:
+    """Run a router session while the block runs; yields its listen endpoints.
+
+    Raises TransportError if it cannot start (e.g. the port is taken)."""
+    try:
+        session = zenoh.open(config)
+    except zenoh.ZError as err:
+        raise TransportError(f"cannot start the router: {err}") from None
+    try:
+        endpoints = json.loads(config.get_json("listen/endpoints"))
+        if isinstance(endpoints, dict):  # zenoh's per-mode default
+            endpoints = endpoints.get("router", [])
+        yield [str(e) for e in endpoints]
+    finally:
+        session.close()  # type: ignore[no-untyped-call]
 
 
 def _load(config_file: Path | None) -> zenoh.Config:

@@ -3,7 +3,7 @@
 What is modelled
 ----------------
 Flight. The vehicle steers its *believed* position (its navigation solution) to the
-target: the commanded velocity points at the target with speed min(v_max, sqrt(2·a·d)),
+target: the commanded velocity points at the target with speed min(v_max, ~sqrt(2·a·d)),
 so it brakes to arrive, and the velocity changes by at most a·dt per integration step.
 v_max is the manifest's `cruise_speed_m_s`; a is `max_accel_m_s2`. Flight is integrated
 in mission seconds, so a time scale (the daemon's clock) speeds everything up alike.
@@ -122,8 +122,8 @@ class KinematicVehicle:
             return
         to_target = self.target - (self.true_pos + self.spoof_offset())
         distance = float(np.linalg.norm(to_target))
+        speed = min(self.spec.cruise_speed_m_s, self._braking_speed(distance))
         accel = self.options.max_accel_m_s2
-        speed = min(self.spec.cruise_speed_m_s, math.sqrt(2.0 * accel * distance))
         wanted = to_target / distance * speed if distance > 0 else np.zeros_like(to_target)
         change = wanted - self.velocity
         limit = accel * dt_s
@@ -139,6 +139,12 @@ class KinematicVehicle:
             self.velocity = np.zeros_like(self.velocity)
         else:
             self.true_pos = self.true_pos + step
+
+    def _braking_speed(self, distance_m: float) -> float:
+        # The speed from which slowing by a·dt per step stops exactly in `distance_m`:
+        # the discrete form of sqrt(2·a·d), which the steps could not follow near d = 0.
+        k = self.options.max_accel_m_s2 * self.options.dt_s
+        return k * (math.sqrt(2.0 * distance_m / (k * self.options.dt_s) + 0.25) - 0.5)
 
     def _distance_to_target(self) -> float:
         return float(np.linalg.norm(self.target - (self.true_pos + self.spoof_offset())))

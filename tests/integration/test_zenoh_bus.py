@@ -1,0 +1,185 @@
+"""The Zenoh bus, the router and `swarmd` as real processes on 127.0.0.1.
+
+Measured figures are printed (run with `-s` to see them); the assertions only use
+generous bounds, so a loaded machine does not make them flaky.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from swarmd.core.messages import DroneId, Phase
+from swarmd.mission import load_manifest
+from swarmd.replay import read_log, replay
+from swarmd.transport import keys
+from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
+from tests.integration.conftest import (
+    STARTUP_S,
+    Observers,
+    Processes,
+    free_port,
+    wait_until,
+)
+
+EXIT_BOUND_S = 10.0  # a signalled drone must be gone (process and token) within this
+LEASE_BOUND_S = 5.0  # a frozen drone's token must go within this (lease is 1 s)
+
+
+def mission_id(mission: Path) -> str:
+    return str(json.loads((mission / "manifest.json").read_text())["mission_id"])
+
+
+# ---- config precedence (no sockets) --------------------------------------------------------
+
+
+def test_our_flags_fill_only_what_the_config_file_leaves_unset(tmp_path: Path) -> None:
+    user = tmp_path / "zenoh.json5"
+    user.write_text("{ mode: 'peer', transport: { link: { tx: { lease: 3000 } } } }")
+    config = zenoh_config("client", connect=["tcp/127.0.0.1:1"], config_file=user, lease_s=1.0)
+    assert json.loads(config.get_json("mode")) == "peer"
+    assert json.loads(config.get_json("transport/link/tx/lease")) == 3000
+    assert json.loads(config.get_json("connect/endpoints")) == ["tcp/127.0.0.1:1"]
+    plain = zenoh_config("client", lease_s=0.8, multicast=False)
+    assert json.loads(plain.get_json("transport/link/tx/lease")) == 800
+    assert json.loads(plain.get_json("scouting/multicast/enabled")) is False
+
+
+# ---- liveliness ----------------------------------------------------------------------------
+
+
+@pytest.mark.integration
+def test_a_killed_drone_drops_out_at_once_and_a_frozen_one_by_lease(
+    procs: Processes, observers: Observers, mission: Path
+) -> None:
+    port = free_port()
+    procs.router("router", port)
+    watcher = observers.open(mission_id(mission), 4, port)
+    killed = procs.swarmd(mission, 1, port, "--start-wait", "600")
+    frozen = procs.swarmd(mission, 2, port, "--start-wait", "600")
+    wait_until(lambda: {1, 2} <= watcher.alive(), STARTUP_S, "both tokens")
+
+    killed.send_signal(signal.SIGKILL)
+    kill_s = wait_until(lambda: 1 not in watcher.alive(), LEASE_BOUND_S, "kill -9 drop")
+    os.kill(frozen.pid, signal.SIGSTOP)
+    stop_s = wait_until(lambda: 2 not in watcher.alive(), LEASE_BOUND_S, "SIGSTOP drop")
+    print(f"\nliveliness drop: kill -9 {kill_s:.3f} s, SIGSTOP {stop_s:.3f} s")
+    assert kill_s < 1.0 < LEASE_BOUND_S
+    assert stop_s > 0.3  # it really waited for the lease, not for a closed socket
+
+    os.kill(frozen.pid, signal.SIGCONT)  # thawed, it reconnects and re-declares
+    back_s = wait_until(lambda: 2 in watcher.alive(), 30.0, "thawed drone back")
+    print(f"thawed drone back after {back_s:.3f} s")
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("signo", [signal.SIGTERM, signal.SIGINT])
+def test_a_signalled_drone_closes_its_session_and_exits_promptly(
+    procs: Processes, observers: Observers, mission: Path, signo: signal.Signals
+) -> None:
+    port = free_port()
+    procs.router("router", port)
+    watcher = observers.open(mission_id(mission), 4, port)
+    drone = procs.swarmd(mission, 3, port, "--start-wait", "600")
+    wait_until(lambda: 3 in watcher.alive(), STARTUP_S, "the drone's token")
+
+    sent = time.monotonic()
+    drone.send_signal(signo)
+    try:
+        code = drone.wait(timeout=EXIT_BOUND_S)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"swarmd hung for {EXIT_BOUND_S} s after {signo.name}")
+    exit_s = time.monotonic() - sent
+    gone_s = wait_until(lambda: 3 not in watcher.alive(), EXIT_BOUND_S, "token gone")
+    print(f"\n{signo.name}: exit {exit_s:.3f} s, token gone {gone_s:.3f} s after exit")
+    assert code == 128 + signo, procs.output("drone-3")
+    [exit_line] = [r for r in read_log(procs.workdir / "drone-3.jsonl") if r["event"] == "exit"]
+    assert exit_line["reason"] == f"signal {signo.name}"
+    assert gone_s < 1.0  # closed, not left to a lease: the token went with the session
+
+
+# ---- the router ----------------------------------------------------------------------------
+
+
+@pytest.mark.integration
+def test_a_restarted_router_is_rejoined_by_every_client(
+    procs: Processes, observers: Observers, mission: Path
+) -> None:
+    port, mid = free_port(), mission_id(mission)
+    router = procs.router("router", port)
+    sender, receiver = observers.open(mid, 0, port), observers.open(mid, 1, port)
+    procs.swarmd(mission, 2, port, "--start-wait", "600")
+    wait_until(lambda: {0, 1, 2} <= sender.alive(), STARTUP_S, "three tokens")
+    assert_flows(sender, receiver, mid, b"before")
+
+    router.kill()
+    router.wait(timeout=30)
+    wait_until(lambda: not sender.connected, 10.0, "the clients to notice")
+    assert {0, 1, 2} <= sender.alive()  # no router: the last view is kept, not emptied
+    restarted = time.monotonic()
+    procs.router("router-2", port)
+    assert_flows(sender, receiver, mid, b"after")
+    rejoined_s = time.monotonic() - restarted
+    fresh = observers.open(mid, 3, port)  # sees, through the new router, who re-declared
+    wait_until(lambda: {0, 1, 2} <= fresh.alive(), 30.0, "every token on the new router")
+    print(f"\nrouter restart: pub/sub flows again {rejoined_s:.3f} s after the restart")
+
+
+def assert_flows(sender: ZenohBus, receiver: ZenohBus, mid: str, payload: bytes) -> None:
+    """Publish until the receiver gets it (samples sent while reconnecting are lost)."""
+    key = keys.message(mid, 0, Phase.COMMIT, DroneId(0))
+
+    def arrived() -> bool:
+        sender.publish(key, payload)
+        receiver.wait(0.1)
+        return (key, payload) in receiver.drain()
+
+    wait_until(arrived, 30.0, f"{payload!r} to arrive")
+
+
+# ---- a real mission ------------------------------------------------------------------------
+
+
+@pytest.mark.integration
+def test_five_swarmd_processes_fly_a_mission_through_one_router(
+    procs: Processes, mission: Path
+) -> None:
+    port = free_port()
+    procs.router("router", port)
+    started = time.monotonic()
+    drones = [procs.swarmd(mission, i, port, "--time-scale", "20") for i in range(5)]
+    for i, proc in enumerate(drones):
+        try:
+            code = proc.wait(timeout=240)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"drone {i} still running after 240 s")
+        assert code == 0, procs.output(f"drone-{i}")
+    wall_s = time.monotonic() - started
+    manifest = load_manifest(mission / "manifest.json")
+    truth = json.loads((mission / "truth.json").read_text())["waypoints_enu_m"]
+    for i in range(5):
+        log = procs.workdir / f"drone-{i}.jsonl"
+        decided = [r for r in read_log(log) if r["event"] == "decided"]
+        assert sorted(r["step"] for r in decided) == [0, 1]
+        for r in decided:
+            assert math.dist(r["waypoint_enu_m"], truth[r["step"]]) < manifest.error_bound_m
+        assert replay(log, manifest) == []
+    print(f"\n5-process mission (K=2, time scale 20): {wall_s:.2f} s wall")
+
+
+def test_zenoh_is_imported_only_by_the_bus() -> None:
+    root = Path(__file__).resolve().parents[2]
+    users = sorted(
+        str(p.relative_to(root))
+        for package in ("swarmd", "launcher", "adversary")
+        for p in (root / package).rglob("*.py")
+        if "import zenoh" in p.read_text(encoding="utf-8")
+    )
+    assert users == ["swarmd/transport/zenoh_bus.py"]

@@ -1,0 +1,331 @@
+"""The daemon loop over a hand-written in-process bus, on a fake clock.
+
+Several daemons share one `FakeNetwork` and one `FakeClock`; the harness turns each
+daemon once, then moves the clock to the earliest moment any of them wants to wake.
+Nothing sleeps and nothing touches a socket: a whole mission runs in about a second.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import numpy as np
+import pytest
+
+from launcher.plan import PlannedMission, PlanRequest, plan_mission
+from swarmd.core.messages import DroneId, Message, Reveal
+from swarmd.core.node import Node
+from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig, ExitStatus
+from swarmd.hooks import HookOutput, Post
+from swarmd.replay import EventLog, read_log, replay
+from swarmd.transport import keys
+from swarmd.vehicle import rf
+from swarmd.vehicle.base import VehicleSpec, spec_for
+from swarmd.vehicle.kinematic import KinematicVehicle
+
+TIME_SCALE = 20.0
+MISSION_LIMIT_WALL_S = 600.0  # fake seconds; a 2-step mission needs about 10
+
+
+@dataclass
+class FakeClock:
+    now: float = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+@dataclass
+class FakeNetwork:
+    clock: FakeClock
+    buses: dict[DroneId, FakeBus] = field(default_factory=dict)
+
+    def join(self, me: DroneId) -> FakeBus:
+        self.buses[me] = FakeBus(self, me)
+        return self.buses[me]
+
+    def broadcast(self, sender: FakeBus, key: str, payload: bytes) -> None:
+        for bus in self.buses.values():
+            if bus is not sender and bus.up:
+                bus.inbox.append((key, payload))
+
+
+@dataclass
+class FakeBus:
+    """`swarmd.transport.base.Bus`: instant delivery to every other live bus."""
+
+    network: FakeNetwork
+    me: DroneId
+    inbox: list[tuple[str, bytes]] = field(default_factory=list)
+    sent: list[tuple[str, bytes]] = field(default_factory=list)
+    up: bool = True
+    closes: int = 0
+    overflow: int = 0
+
+    def publish(self, key: str, payload: bytes) -> None:
+        assert self.closes == 0, "published after close"
+        self.sent.append((key, payload))
+        self.network.broadcast(self, key, payload)
+
+    def drain(self) -> list[tuple[str, bytes]]:
+        items, self.inbox = self.inbox, []
+        return items
+
+    def wait(self, timeout_s: float) -> None:
+        self.network.clock.now += max(timeout_s, 1e-3)
+
+    def alive(self) -> frozenset[DroneId]:
+        return frozenset(d for d, b in self.network.buses.items() if b.up)
+
+    def close(self) -> None:
+        self.closes += 1
+        self.up = False
+
+
+@pytest.fixture(scope="module")
+def planned() -> PlannedMission:
+    return plan_mission(PlanRequest(drones=5, dim=2, seed=3, waypoints=2, faults=0))
+
+
+@pytest.fixture
+def network() -> FakeNetwork:
+    return FakeNetwork(FakeClock())
+
+
+def make_daemon(
+    planned: PlannedMission,
+    network: FakeNetwork,
+    drone: int,
+    log_dir: Path,
+    **kwargs: Any,
+) -> Daemon:
+    manifest, clue = planned.manifest, planned.clues[drone]
+    spec = spec_for(manifest, drone, seed=drone)
+    vehicle = KinematicVehicle(spec, np.random.default_rng(drone))
+    log = EventLog(log_dir / f"drone-{drone}.jsonl", drone, wall_clock=network.clock)
+    config = kwargs.pop("config", DaemonConfig(time_scale=TIME_SCALE, start_wait_s=5.0))
+    return Daemon(
+        manifest,
+        clue,
+        network.join(DroneId(drone)),
+        vehicle,
+        log,
+        config=config,
+        clock=network.clock,
+        rng=np.random.default_rng(100 + drone),
+        **kwargs,
+    )
+
+
+def fly(daemons: list[Daemon], clock: FakeClock) -> dict[int, ExitStatus]:
+    """Turn every daemon until all have exited, then shut it down as `Daemon.run` would."""
+    done: dict[int, ExitStatus] = {}
+    deadline = clock.now + MISSION_LIMIT_WALL_S
+    while len(done) < len(daemons):
+        assert clock.now < deadline, "mission did not end"
+        for d in daemons:
+            if int(d.me) not in done and (status := d.turn()) is not None:
+                done[int(d.me)] = status
+                d.shutdown(status)
+        live = [d.wait_s() for d in daemons if int(d.me) not in done]
+        clock.now += max(min(live, default=0.0), 1e-3)
+    return done
+
+
+def events(log_dir: Path, drone: int, name: str) -> list[dict[str, Any]]:
+    return [r for r in read_log(log_dir / f"drone-{drone}.jsonl") if r["event"] == name]
+
+
+@pytest.fixture
+def log_dir(tmp_path: Path) -> Iterator[Path]:
+    yield tmp_path
+
+
+def test_five_daemons_fly_the_mission_and_every_decision_replays(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    daemons = [make_daemon(planned, network, i, log_dir) for i in range(5)]
+    done = fly(daemons, network.clock)
+    assert {s.code for s in done.values()} == {0}
+    truth = planned.truth.waypoints_enu_m
+    for i in range(5):
+        decided = events(log_dir, i, "decided")
+        assert [r["step"] for r in decided] == [0, 1]
+        for r in decided:
+            error_m = float(np.linalg.norm(np.subtract(r["waypoint_enu_m"], truth[r["step"]])))
+            assert error_m < planned.manifest.error_bound_m
+        assert replay(log_dir / f"drone-{i}.jsonl", planned.manifest) == []
+        [start] = events(log_dir, i, "start")
+        assert start["roster"] == [0, 1, 2, 3, 4] and start["time_scale"] == TIME_SCALE
+        [exit_] = events(log_dir, i, "exit")
+        assert exit_["code"] == 0 and exit_["reason"] == "finished"
+        assert events(log_dir, i, "finished")
+
+
+def test_every_log_line_has_the_common_fields(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    fly([make_daemon(planned, network, i, log_dir) for i in range(5)], network.clock)
+    names = set()
+    for line in (log_dir / "drone-2.jsonl").read_text().splitlines():
+        record = json.loads(line)
+        assert {"t_wall", "t_mission", "drone", "event"} <= set(record)
+        assert record["drone"] == 2
+        names.add(record["event"])
+    assert {"start", "phase", "fly", "decided", "finished", "membership", "exit"} <= names
+
+
+def test_telemetry_is_published_a_few_times_a_second(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    daemons = [make_daemon(planned, network, i, log_dir) for i in range(5)]
+    started = network.clock.now
+    fly(daemons, network.clock)
+    wall_s = network.clock.now - started
+    bus = network.buses[DroneId(1)]
+    reports = [
+        msgpack.unpackb(p)
+        for k, p in bus.sent
+        if k == keys.telemetry(planned.manifest.mission_id, DroneId(1))
+    ]
+    assert 1 <= len(reports) / wall_s <= 5
+    assert set(reports[-1]) == {"drone", "step", "attempt", "phase", "pos_enu_m", "t_mission"}
+
+
+def test_a_drone_that_vanishes_is_dropped_and_the_rest_finish(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    daemons = [make_daemon(planned, network, i, log_dir) for i in range(5)]
+    network.buses[DroneId(4)].up = False  # its token is gone and it hears nothing
+    done = fly(daemons[:4], network.clock)
+    assert {s.code for s in done.values()} == {0}
+    for i in range(4):
+        assert any(r["alive"] == [0, 1, 2, 3] for r in events(log_dir, i, "membership"))
+        assert all(4 not in r["inliers"] for r in events(log_dir, i, "decided"))
+
+
+def test_start_waits_for_the_roster_then_gives_up_after_start_wait(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    config = DaemonConfig(time_scale=TIME_SCALE, start_wait_s=7.0)
+    lonely = make_daemon(planned, network, 0, log_dir, config=config)
+    begun = network.clock.now
+    while lonely.t0 is None:
+        assert lonely.turn() is None
+        network.clock.now += lonely.wait_s()
+    assert network.clock.now - begun == pytest.approx(7.0, abs=0.1)
+    [start] = events(log_dir, 0, "start")
+    assert start["alive"] == [0] and start["waited_s"] == pytest.approx(7.0, abs=0.1)
+
+
+@dataclass
+class Equivocator:
+    """Reveals two different positions (to everyone: pub/sub has no per-peer send)."""
+
+    seen: list[tuple[str, Message | None]] = field(default_factory=list)
+
+    def outgoing(self, message: Message, node: Node, now_s: float) -> list[HookOutput]:
+        if isinstance(message, Reveal):
+            other = Reveal(
+                message.header, (message.pos_enu_m[0] + 40.0, *message.pos_enu_m[1:]), message.nonce
+            )
+            return [Post(message), Post(other, delay_s=0.01)]
+        return [Post(message)]
+
+    def wake(self, node: Node, now_s: float) -> list[HookOutput]:
+        return []
+
+    def observe(self, key: str, payload: bytes, message: Message | None, now_s: float) -> None:
+        self.seen.append((key, message))
+
+
+def test_an_equivocating_hook_is_caught_and_excluded(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    hook = Equivocator()
+    daemons = [make_daemon(planned, network, i, log_dir) for i in range(4)]
+    daemons.append(make_daemon(planned, network, 4, log_dir, outgoing=hook))
+    done = fly(daemons, network.clock)
+    assert all(done[i].code == 0 for i in range(4))
+    for i in range(4):
+        [excluded] = events(log_dir, i, "excluded")
+        assert excluded["excluded"] == 4 and excluded["reason"] == "equivocation"
+        assert excluded["drone"] == i
+    assert any(m is not None for _, m in hook.seen)
+
+
+def test_garbage_and_bad_rf_are_counted_by_reason_and_rf_reaches_the_vehicle(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    daemons = [make_daemon(planned, network, i, log_dir) for i in range(5)]
+    mission = planned.manifest.mission_id
+    outsider = network.join(DroneId(99))
+    fly_until_started(daemons, network.clock)
+    outsider.publish(keys.raw_message(mission, 0, DroneId(0)), b"\xc1 not msgpack")
+    outsider.publish(keys.gnss_emitter(mission, "x"), b"nonsense")
+    jam = rf.Emitter("j", "jam", planned.manifest.launch_enu_m, 1e6)
+    outsider.publish(keys.gnss_emitter(mission, "j"), rf.encode(jam))
+    outsider.up = False
+    done = fly(daemons, network.clock)
+    assert {s.code for s in done.values()} == {1}  # everyone jammed: nobody can report
+    [exit_] = events(log_dir, 0, "exit")
+    assert exit_["rejections"]["malformed"] == 1 and exit_["rejections"]["bad_rf"] == 1
+    assert events(log_dir, 0, "withdrew")[0]["reason"] == "no_fix"
+    assert events(log_dir, 0, "aborted")
+
+
+def fly_until_started(daemons: list[Daemon], clock: FakeClock) -> None:
+    while any(d.t0 is None for d in daemons):
+        for d in daemons:
+            d.turn()
+        clock.now += 1e-3
+
+
+def test_run_stops_on_a_signal_logs_exit_and_closes_the_bus(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    daemon = make_daemon(planned, network, 0, log_dir)
+    calls = iter([None] * 50 + [15])
+    status = daemon.run(lambda: next(calls))
+    assert status == ExitStatus(143, "signal SIGTERM")
+    assert network.buses[DroneId(0)].closes == 1
+    [exit_] = events(log_dir, 0, "exit")
+    assert exit_["code"] == 143 and exit_["queue_overflow"] == 0
+
+
+class BoomError(RuntimeError):
+    pass
+
+
+def test_a_crash_still_closes_the_bus_and_logs_exit(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    daemon = make_daemon(planned, network, 0, log_dir, config=DaemonConfig(start_wait_s=0.0))
+
+    def explode(now_s: float) -> list[Any]:
+        raise BoomError("vehicle fell over")
+
+    monkeypatch.setattr(daemon.vehicle, "poll", explode)
+    with pytest.raises(BoomError):
+        daemon.run()
+    assert network.buses[DroneId(0)].closes == 1
+    [exit_] = events(log_dir, 0, "exit")
+    assert exit_["code"] == EXIT_CRASHED and "vehicle fell over" in exit_["reason"]
+
+
+def test_vehicle_spec_comes_from_the_manifest(planned: PlannedMission) -> None:
+    spec = spec_for(planned.manifest, 3, seed=9)
+    assert spec == VehicleSpec(
+        drone=3,
+        dim=2,
+        launch_enu_m=planned.manifest.launch_enu_m,
+        cruise_speed_m_s=planned.manifest.timing.cruise_speed_m_s,
+        arrival_tolerance_m=planned.manifest.timing.arrival_tolerance_m,
+        sigma_m=planned.manifest.sigma_m,
+        seed=9,
+    )
