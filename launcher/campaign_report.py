@@ -1,7 +1,8 @@
 """Tables and the Fig. 9-style plot for the campaign study.
 
-Every curve is a `Series`: one source of points ("exact", "monte-carlo", and later the
-full-protocol "simulator") for one attack and one criterion. The writers and the plot take a
+Every curve is a `Series`: one source of points ("exact", "monte-carlo", the full-protocol
+"simulator", and the model re-evaluated for the simulator's planned missions, "exact-plan" and
+"exact-plan-strikes") for one attack and one criterion. The writers and the plot take a
 list of series and know nothing about where they came from, so a new source is one more list
 entry (and, optionally, one more entry in `SOURCE_STYLES`).
 """
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from launcher.campaign import Attack, Criterion, FloatArray, IntArray
 from swarmd.config import write_json_atomic
@@ -40,7 +42,22 @@ CSV_COLUMNS = (
 SOURCE_STYLES: dict[str, dict[str, Any]] = {
     "exact": {"linestyle": "-", "marker": "", "linewidth": 1.6},
     "monte-carlo": {"linestyle": "", "marker": "o", "markersize": 3.5, "capsize": 2.0},
-    "simulator": {"linestyle": "", "marker": "s", "markersize": 4.5, "capsize": 2.0},
+    "simulator": {
+        "linestyle": "",
+        "marker": "s",
+        "markersize": 5.0,
+        "markerfacecolor": "white",
+        "capsize": 2.5,
+    },
+    "exact-plan": {"linestyle": "--", "marker": "", "linewidth": 1.1},
+    "exact-plan-strikes": {"linestyle": ":", "marker": "", "linewidth": 1.4},
+}
+SOURCE_LABELS = {
+    "exact": "exact model",
+    "monte-carlo": "Monte Carlo",
+    "simulator": "full-protocol simulator",
+    "exact-plan": "exact, planned m*",
+    "exact-plan-strikes": "exact, planned m*, strike exclusions",
 }
 DEFAULT_STYLE: dict[str, Any] = {"linestyle": "", "marker": "^", "markersize": 4.0}
 
@@ -142,24 +159,41 @@ def plot_campaign(series: Sequence[Series], path: Path, *, title: str) -> None:
                 _draw(panel, one, colour=f"C{attacks.index(one.attack) % 10}")
         _decorate(panel, criterion)
     axes[0].set_ylabel("success rate")
-    handles, labels = axes[0].get_legend_handles_labels()
-    figure.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)))
+    handles = _legend_handles(series, attacks)
+    figure.legend(handles=handles, loc="outside lower center", ncol=min(5, len(handles)))
     figure.suptitle(title, fontsize=11)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=150)
     write_bytes_atomic(path, buffer.getvalue())
 
 
+def _legend_handles(series: Sequence[Series], attacks: list[Attack]) -> list[Line2D]:
+    # Colour says which attack, line or marker style which source: one entry for each.
+    colours = [
+        Line2D([], [], color=f"C{index % 10}", linewidth=6.0, label=attack.label)
+        for index, attack in enumerate(attacks)
+    ]
+    sources = list(dict.fromkeys(one.source for one in series))
+    styles = [
+        Line2D([], [], color="0.25", label=SOURCE_LABELS.get(source, source), **_line_style(source))
+        for source in sources
+    ]
+    return colours + styles
+
+
+def _line_style(source: str) -> dict[str, Any]:
+    style = SOURCE_STYLES.get(source, DEFAULT_STYLE)
+    return {key: value for key, value in style.items() if key != "capsize"}
+
+
 def _draw(panel: Any, one: Series, colour: str) -> None:
-    style = SOURCE_STYLES.get(one.source, DEFAULT_STYLE)
-    label = f"{one.attack.label} ({one.source})"
     if one.lower is None or one.upper is None:
-        line_style = {key: value for key, value in style.items() if key != "capsize"}
-        panel.plot(one.drones, one.success, color=colour, label=label, **line_style)
+        panel.plot(one.drones, one.success, color=colour, **_line_style(one.source))
         return
     # Rounding can put a bound a hair inside the estimate; matplotlib rejects negative bars.
     error = np.maximum(np.vstack((one.success - one.lower, one.upper - one.success)), 0.0)
-    panel.errorbar(one.drones, one.success, yerr=error, color=colour, label=label, **style)
+    style = SOURCE_STYLES.get(one.source, DEFAULT_STYLE)
+    panel.errorbar(one.drones, one.success, yerr=error, color=colour, **style)
 
 
 def _decorate(panel: Any, criterion: Criterion) -> None:

@@ -8,7 +8,10 @@ Each study is a sub-command with its own flags; `campaign` is the paper's §V ex
 
 The campaign writes campaign.png, campaign.csv and campaign.json into --out. Every point has an
 exact value (Markov chain) and a Monte-Carlo estimate with a Wilson interval; see
-`launcher.campaign` for the model and docs/paper-reproduction.md for its assumptions.
+`launcher.campaign` for the model and docs/paper-reproduction.md for its assumptions. With
+`--simulate` the protocol criteria are also flown through the full-protocol simulator
+(`launcher.campaign_sim`) at the `--sim-drones` sizes, beside the model evaluated with the
+planned missions' m*.
 """
 
 from __future__ import annotations
@@ -37,6 +40,15 @@ from launcher.campaign import (
 )
 from launcher.campaign_mc import simulate_missions, wilson_interval
 from launcher.campaign_report import Series, plot_campaign, write_csv, write_json
+from launcher.campaign_sim import Variant
+from launcher.campaign_sim_cli import (
+    SimulatorRequest,
+    add_simulator_flags,
+    parse_simulator,
+    simulator_parameters,
+    simulator_study,
+    simulator_table,
+)
 from swarmd.errors import ConfigError
 
 MAX_TRIALS = 10**9
@@ -56,6 +68,7 @@ class CampaignRequest:
     criteria: tuple[Criterion, ...]
     confidence: float
     out: Path
+    simulator: SimulatorRequest | None = None  # --simulate
 
     def parameters(self) -> dict[str, Any]:
         """The request as JSON-ready data, stored beside the results."""
@@ -97,6 +110,9 @@ CAMPAIGN_EPILOG = """criteria:
   protocol-stay   zombies stay and lie, captives leave; every waypoint needs
                   roster >= 2 * zombies + m* + 1 + slack (DESIGN 4.5 fault budget)
 losses take effect on arrival at a waypoint, before that waypoint's solve.
+--simulate flies protocol-leave and protocol-stay through the full-protocol simulator:
+one planned mission of K + 1 steps per --sim-drones size (fault budget from the live
+roster), attacks at steps 1..K, compared with the model at that mission's m*.
 see docs/paper-reproduction.md for the model and its assumptions."""
 
 
@@ -146,6 +162,7 @@ def _add_campaign_flags(parser: argparse.ArgumentParser) -> None:
     )
     add("--slack", type=int, default=0, metavar="S", help="extra quorum margin (default 0)")
     add("--confidence", type=float, default=0.95, help="Wilson interval level (default 0.95)")
+    add_simulator_flags(parser)
 
 
 # ---------------------------------------------------------------------------- validation
@@ -164,6 +181,9 @@ def parse_request(args: argparse.Namespace) -> CampaignRequest:
     if args.out.exists() and not args.out.is_dir():
         raise ConfigError(f"--out {args.out}: exists and is not a directory")
     m_star = args.dim if args.m_star is None else args.m_star
+    criteria = tuple(Criterion(value) for value in dict.fromkeys(args.criteria))
+    variants = tuple(v for v in Variant if v.criterion in criteria)
+    sim_drones = parse_drones(args.sim_drones, flag="--sim-drones") if args.simulate else ()
     return CampaignRequest(
         attacks=parse_lambdas(args.lambdas),
         drones=parse_drones(args.drones),
@@ -171,9 +191,10 @@ def parse_request(args: argparse.Namespace) -> CampaignRequest:
         trials=args.trials,
         seed=args.seed,
         quorum=Quorum(dim=args.dim, m_star=m_star, slack=args.slack),
-        criteria=tuple(Criterion(value) for value in dict.fromkeys(args.criteria)),
+        criteria=criteria,
         confidence=args.confidence,
         out=args.out,
+        simulator=parse_simulator(args, sim_drones, variants),
     )
 
 
@@ -199,27 +220,25 @@ def _parse_pair(text: str) -> Attack:
         raise ConfigError(f"--lambdas {text!r}: {err}") from err
 
 
-def parse_drones(text: str) -> tuple[int, ...]:
+def parse_drones(text: str, flag: str = "--drones") -> tuple[int, ...]:
     """Parse `start:stop:step` (stop included) or `n1,n2,...` into sorted swarm sizes."""
     try:
         if ":" in text:
             start, stop, step = (int(part) for part in text.split(":"))
-            sizes = _checked_range(start, stop, step)
+            sizes = _checked_range(start, stop, step, flag)
         else:
             sizes = [int(part) for part in text.split(",")]
     except ValueError:
-        raise ConfigError(
-            f"--drones: expected start:stop:step or n1,n2,..., got {text!r}"
-        ) from None
+        raise ConfigError(f"{flag}: expected start:stop:step or n1,n2,..., got {text!r}") from None
     if min(sizes) < 1 or max(sizes) > MAX_DRONES:
-        raise ConfigError(f"--drones: sizes must be in 1..{MAX_DRONES}, got {text!r}")
+        raise ConfigError(f"{flag}: sizes must be in 1..{MAX_DRONES}, got {text!r}")
     return tuple(sorted(set(sizes)))
 
 
-def _checked_range(start: int, stop: int, step: int) -> list[int]:
+def _checked_range(start: int, stop: int, step: int, flag: str) -> list[int]:
     if start < 1 or step < 1 or start > stop:
         raise ConfigError(
-            f"--drones: need 1 <= start <= stop and step >= 1, got {start}:{stop}:{step}"
+            f"{flag}: need 1 <= start <= stop and step >= 1, got {start}:{stop}:{step}"
         )
     return list(range(start, stop + 1, step))
 
@@ -291,23 +310,41 @@ def _sampled_series(
 def run_campaign(args: argparse.Namespace) -> int:
     """`swarm experiment campaign`: compute, then write PNG, CSV and JSON into --out."""
     request = parse_request(args)
-    points = len(request.attacks) * len(request.drones)
+    parameters, simulator = request.parameters(), request.simulator
     # A bar only for a person watching; redirected runs and tests get clean output.
     with Progress(console=Console(stderr=True), disable=not sys.stderr.isatty()) as progress:
-        task = progress.add_task("Monte Carlo", total=points)
+        task = progress.add_task("Monte Carlo", total=len(request.attacks) * len(request.drones))
         series = campaign_series(request, lambda: progress.advance(task))
+        if simulator is not None:
+            sim_task = progress.add_task(
+                "simulator", total=len(request.attacks) * simulator.missions
+            )
+            found, points = simulator_study(
+                simulator, request.attacks, request.confidence, lambda: progress.advance(sim_task)
+            )
+            series += found
+            parameters["simulator"] = simulator_parameters(simulator, points)
     request.out.mkdir(parents=True, exist_ok=True)
+    plot_campaign(series, request.out / "campaign.png", title=_title(request))
+    write_csv(series, request.out / "campaign.csv")
+    write_json(series, parameters, request.out / "campaign.json")
+    _print_summary(series, request)
+    return 0
+
+
+def _title(request: CampaignRequest) -> str:
     quorum = request.quorum
     title = (
         f"Fig. 9 campaign, K = {request.waypoints} waypoints, d = {quorum.dim},"
         f" m* = {quorum.m_star}, slack = {quorum.slack}. Lines: exact model; points:"
         f" {request.trials:,} missions each, {request.confidence:.0%} Wilson intervals"
     )
-    plot_campaign(series, request.out / "campaign.png", title=title)
-    write_csv(series, request.out / "campaign.csv")
-    write_json(series, request.parameters(), request.out / "campaign.json")
-    _print_summary(series, request)
-    return 0
+    if request.simulator is not None:
+        title += (
+            f"\nsquares: full-protocol simulator, {request.simulator.settings.trials} missions"
+            " each; dashed: exact model with the planned m*; dotted: also with strike exclusions"
+        )
+    return title
 
 
 def _print_summary(series: Sequence[Series], request: CampaignRequest) -> None:
@@ -323,6 +360,8 @@ def _print_summary(series: Sequence[Series], request: CampaignRequest) -> None:
             table.add_row(one.criterion.value, one.attack.label, *cells)
     console = Console(width=100)
     console.print(table)
+    if request.simulator is not None:
+        console.print(simulator_table(series))
     console.print(f"wrote campaign.png, campaign.csv, campaign.json in {request.out}")
 
 
