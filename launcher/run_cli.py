@@ -1,15 +1,323 @@
-"""`swarm run DIR`: fly a planned mission as real processes (work in progress)."""
+"""`swarm run DIR`: fly a planned mission as real processes over Zenoh.
+
+It starts a router (unless `--topology peer`), one `swarmd` process per honest
+drone and one `swarm-adversary zombie` per zombie, shows live progress by tailing
+their JSON-lines logs, and when every drone process has exited (a frozen one counts
+as gone) it compares their decisions with `truth.json`. It writes, under DIR/results:
+
+  summary.json     the `swarm sim` shape, plus every process's pid and exit code
+  processes.json   pids and command lines, written as soon as everything is started
+  logs/            drone-<i>.jsonl (event logs), drone-<i>.out and router.out (stdout/stderr)
+  mission.png      the plot (`launcher.plot`)
+
+Exit: 0 success, 1 failed or aborted mission, 2 bad input, 128 + N after signal N.
+Whatever happens, every process it started is stopped and reaped before it returns.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
+import signal
+import sys
+import time
+from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+from rich.console import Console
+
+from adversary.behaviours import BEHAVIOURS
+from launcher import plot
+from launcher.local import Child, Interrupted, Supervisor, Swarm, SwarmSpec
+from launcher.logs import DroneLog, LogTail
+from launcher.report import print_table, summarize
+from launcher.run_view import ProgressView
+from swarmd.config import write_json_atomic
+from swarmd.core.messages import DroneId
+from swarmd.errors import ConfigError
+from swarmd.mission import Manifest, Truth, load_manifest, load_truth
+
+POLL_S = 0.2
+DEADLINE_MARGIN_S = 30.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("mission", type=Path, help="mission directory written by `swarm plan`")
+    parser.add_argument("--zombies", type=int, default=0, help="compromised insiders")
+    parser.add_argument("--strategy", default="collude", choices=sorted(BEHAVIOURS))
+    parser.add_argument("--from-step", type=int, default=0, help="step from which zombies lie")
+    parser.add_argument("--topology", choices=("router", "peer"), default="router")
+    parser.add_argument(
+        "--time-scale", type=float, default=10.0, help="mission seconds per wall second"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="picks the zombies; seeds their lies")
+    parser.add_argument(
+        "--start-wait", type=float, help="wall s the drones wait for each other (default 30+N/2)"
+    )
+    parser.add_argument("--lease", type=float, default=1.0, help="zenoh link lease, wall s")
+    parser.add_argument("--timeout", type=float, help="wall s before the run is stopped")
+    parser.add_argument("--json", action="store_true", help="print summary.json instead of a table")
 
 
 def run(args: argparse.Namespace) -> int:
-    print("swarm run: not implemented yet")
-    return 2
+    invoked = time.monotonic() - _process_age_s()
+    manifest, truth = _load(args.mission)
+    spec = swarm_spec(args, manifest)
+    _fresh_results(spec.log_dir)
+    console = Console(stderr=True)
+    watch = Watch(manifest, spec, invoked)
+    try:
+        with _signals_raise(), Supervisor() as supervisor:
+            swarm = Swarm(spec, supervisor)
+            watch.swarm = swarm
+            swarm.start()
+            _write_processes(args.mission, supervisor.children)
+            watch.run(_deadline_s(args, manifest, spec), ProgressView(console, manifest, spec))
+    except Interrupted as stop:
+        watch.ended = "interrupted"
+        console.print(f"swarm run: {stop}: stopped every process")
+        _finish(args, manifest, truth, watch, console)
+        return 128 + stop.signo
+    return _finish(args, manifest, truth, watch, console)
+
+
+def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
+    """What to start, from the flags; ConfigError names a bad one."""
+    n = manifest.drones
+    if not 0 <= args.zombies <= n:
+        raise ConfigError(f"--zombies must be in [0, {n}]")
+    if not 0 <= args.from_step < manifest.waypoints:
+        raise ConfigError(f"--from-step must be in [0, {manifest.waypoints - 1}]")
+    for flag, value in (("--time-scale", args.time_scale), ("--lease", args.lease)):
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"{flag} must be a positive number, got {value}")
+    if args.timeout is not None and not args.timeout > 0:
+        raise ConfigError(f"--timeout must be positive, got {args.timeout}")
+    picked = np.random.default_rng(args.seed).choice(n, size=args.zombies, replace=False)
+    return SwarmSpec(
+        manifest_path=args.mission / "manifest.json",
+        clue_dir=args.mission / "clues",
+        log_dir=args.mission / "results" / "logs",
+        drones=n,
+        zombies={DroneId(int(i)): args.strategy for i in sorted(picked)},
+        from_step=args.from_step,
+        topology=args.topology,
+        time_scale=args.time_scale,
+        start_wait_s=args.start_wait if args.start_wait is not None else 30.0 + n / 2,
+        lease_s=args.lease,
+        seed=args.seed,
+    )
+
+
+class Watch:
+    """Follows the running swarm until every drone process is gone (or the deadline)."""
+
+    def __init__(self, manifest: Manifest, spec: SwarmSpec, invoked: float) -> None:
+        self.manifest, self.spec, self.invoked = manifest, spec, invoked
+        self.swarm: Swarm | None = None
+        self.tails = {
+            DroneId(i): LogTail(spec.log_dir / f"drone-{i}.jsonl") for i in range(spec.drones)
+        }
+        self.startup_s: float | None = None
+        self.ended = "exited"
+        self.router_restarts = 0
+        self.frozen: set[DroneId] = set()  # drones stopped (SIGSTOP) when the watch ended
+
+    def log_of(self, child: Child) -> DroneLog | None:
+        return None if child.drone is None else self.tails[child.drone].log
+
+    @property
+    def logs(self) -> dict[DroneId, DroneLog]:
+        return {d: t.log for d, t in self.tails.items()}
+
+    def run(self, deadline_s: float, view: ProgressView) -> None:
+        assert self.swarm is not None
+        deadline = time.monotonic() + deadline_s
+        with view:
+            while True:
+                self.poll()
+                view.update(self.logs, self.startup_s, self.router_restarts)
+                over = self._over()
+                if over or time.monotonic() >= deadline:
+                    self.ended = "exited" if over else "deadline"
+                    self.frozen = {d for d, c in self.swarm.drones.items() if c.frozen()}
+                    return
+                time.sleep(POLL_S)
+
+    def poll(self) -> None:
+        assert self.swarm is not None
+        for tail in self.tails.values():
+            tail.poll()
+        if self.swarm.tend() is not None:
+            self.router_restarts += 1
+        if self.startup_s is None and all(t.log.started for t in self.tails.values()):
+            self.startup_s = time.monotonic() - self.invoked
+
+    def _over(self) -> bool:
+        assert self.swarm is not None
+        return all(c.returncode is not None or c.frozen() for c in self.swarm.drones.values())
+
+    def final(self) -> None:
+        for tail in self.tails.values():
+            tail.poll(final=True)
+
+
+def _finish(
+    args: argparse.Namespace, manifest: Manifest, truth: Truth, watch: Watch, console: Console
+) -> int:
+    watch.final()
+    summary = run_summary(manifest, truth, watch, time.monotonic() - watch.invoked)
+    results = args.mission / "results"
+    lost = frozenset(DroneId(d) for d in summary["lost"])
+    liars = frozenset(DroneId(d) for d in summary["liars"])
+    picture = plot.render(
+        plot.from_logs(manifest, truth, watch.logs, liars=liars, lost=lost),
+        results / "mission.png",
+    )
+    summary["plot"] = str(picture)
+    write_json_atomic(results / "summary.json", summary)
+    if args.json:
+        json.dump(summary, sys.stdout, indent=1)
+        print()
+    else:
+        print_table(summary, Console())
+        print(f"summary: {results / 'summary.json'}")
+        print(f"plot:    {picture}")
+        print(f"logs:    {watch.spec.log_dir}")
+    return 0 if summary["success"] else 1
+
+
+def run_summary(manifest: Manifest, truth: Truth, watch: Watch, wall_s: float) -> dict[str, Any]:
+    """summary.json: `launcher.report.summarize` plus the processes and timings."""
+    assert watch.swarm is not None
+    records, rejections = [], Counter[str]()
+    lost_ids: list[int] = []
+    for drone, child in sorted(watch.swarm.drones.items()):
+        log = watch.tails[drone].log
+        lost = _lost(child, log, frozen=drone in watch.frozen)
+        lost_ids += [int(drone)] if lost else []
+        log.drone = drone  # a log that never got its first line still names its drone
+        records.append(log.record(liar=drone in watch.spec.zombies, lost=lost))
+        rejections.update(log.rejections)
+    extra = {
+        "mode": "run",
+        "config": _config(watch.spec),
+        "processes": [_process(c, watch.log_of(c)) for c in watch.swarm.children],
+        "startup_s": watch.startup_s,
+        "wall_time_s": wall_s,
+        "mission_time_s": max((t.log.mission_time_s for t in watch.tails.values()), default=0.0),
+        "router_restarts": watch.router_restarts,
+        "ended": watch.ended,
+        "logs": str(watch.spec.log_dir),
+    }
+    summary = summarize(manifest, truth, records, rejections, extra)
+    if summary["honest_total"] == 0 or watch.ended != "exited":
+        # No honest survivor, or the run was cut short: nothing was shown to work.
+        summary["success"] = False
+        summary["outcome"] = "aborted" if watch.ended == "exited" else watch.ended
+    return summary
+
+
+def _lost(child: Child, log: DroneLog, *, frozen: bool) -> bool:
+    """Killed or frozen by someone other than the launcher: gone, neither honest nor liar.
+
+    A drone the launcher itself had to stop (deadline, Ctrl-C) is not lost: it simply
+    did not finish, which fails the mission."""
+    if log.finished:
+        return False
+    if frozen:
+        return True  # SIGSTOPped: its peers dropped it when its lease ran out
+    code = child.returncode
+    return not child.stopped_by_us and code is not None and (code < 0 or code >= 128)
+
+
+def _process(child: Child, log: DroneLog | None) -> dict[str, Any]:
+    return {
+        "name": child.name,
+        "role": child.role,
+        "drone": None if child.drone is None else int(child.drone),
+        "pid": child.pid,
+        "exit_code": child.returncode,
+        "exit_reason": None if log is None else log.exit_reason,
+        "stopped_by_launcher": child.stopped_by_us,
+        "output": str(child.out_path),
+    }
+
+
+def _config(spec: SwarmSpec) -> dict[str, Any]:
+    strategies = sorted(set(spec.zombies.values()))
+    return {
+        "zombies": len(spec.zombies),
+        "strategy": strategies[0] if strategies else None,
+        "from_step": spec.from_step,
+        "topology": spec.topology,
+        "time_scale": spec.time_scale,
+        "seed": spec.seed,
+    }
+
+
+def _deadline_s(args: argparse.Namespace, manifest: Manifest, spec: SwarmSpec) -> float:
+    """The worst case the manifest's deadlines allow, in wall seconds (or --timeout)."""
+    if args.timeout is not None:
+        return float(args.timeout)
+    t = manifest.timing
+    attempt = t.measure_window_s + t.commit_timeout_s + t.reveal_timeout_s
+    attempt += t.decide_timeout_s + t.retry_hold_s
+    per_step = t.fly_timeout_s + attempt * (t.max_retries + 1)
+    return per_step * manifest.waypoints / spec.time_scale + spec.start_wait_s + DEADLINE_MARGIN_S
+
+
+def _load(directory: Path) -> tuple[Manifest, Truth]:
+    if not (directory / "manifest.json").is_file():
+        raise ConfigError(f"{directory}: no manifest.json (run `swarm plan --out {directory}`)")
+    manifest = load_manifest(directory / "manifest.json")
+    for i in range(manifest.drones):
+        if not (directory / "clues" / f"drone-{i}.json").is_file():
+            raise ConfigError(f"{directory}: clues/drone-{i}.json is missing")
+    return manifest, load_truth(directory / "truth.json", manifest)
+
+
+def _fresh_results(log_dir: Path) -> None:
+    log_dir.mkdir(parents=True, exist_ok=True)
+    for old in log_dir.iterdir():
+        if old.suffix in (".jsonl", ".out"):
+            old.unlink()  # logs are appended to: a previous run's lines must not mix in
+
+
+def _write_processes(mission: Path, children: list[Child]) -> None:
+    write_json_atomic(
+        mission / "results" / "processes.json",
+        [{**_process(c, None), "argv": c.argv} for c in children],
+    )
+
+
+@contextmanager
+def _signals_raise() -> Iterator[None]:
+    """SIGINT and SIGTERM become `Interrupted`, so the supervisor's exit stops everything."""
+
+    def on_signal(signo: int, frame: FrameType | None) -> None:
+        raise Interrupted(signo)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for signo, handler in previous.items():
+            signal.signal(signo, handler)
+
+
+def _process_age_s() -> float:
+    """How long ago this process started (so start-up time includes interpreter start)."""
+    try:
+        ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return max(0.0, uptime - ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return 0.0

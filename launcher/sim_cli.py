@@ -12,6 +12,7 @@ from typing import Any
 from rich.console import Console
 
 from adversary.behaviours import BEHAVIOURS
+from launcher import plot
 from launcher.report import DroneRecord, print_table, summarize
 from launcher.sim import SimConfig, SimOutcome, simulate
 from swarmd.config import write_json_atomic
@@ -36,12 +37,14 @@ def run(args: argparse.Namespace) -> int:
     outcome = simulate(manifest, clues, truth, config)
     summary = sim_summary(outcome, config, time.perf_counter() - started)
     write_json_atomic(args.mission / "results" / "summary.json", summary)
+    picture = plot.render(plot.from_sim(outcome), args.mission / "results" / "mission.png")
     if args.json:
         json.dump(summary, sys.stdout, indent=1)
         print()
     else:
         print_table(summary, Console())
         print(f"summary: {args.mission / 'results' / 'summary.json'}")
+        print(f"plot: {picture}")
     return 0 if summary["success"] else 1
 
 

@@ -1,0 +1,177 @@
+"""`swarm-adversary`: attacks on a running swarm.
+
+    swarm-adversary zombie --manifest DIR/manifest.json --clue DIR/clues/drone-<i>.json
+                           --strategy NAME [--from-step S] [--coalition 3,5] [--seed N]
+                           [every `swarmd` flag: --zenoh-connect, --log, --time-scale, ...]
+
+`zombie` is a compromised insider: the real drone daemon (`swarmd.daemon.Daemon`)
+with its real clue and key, whose outgoing messages pass through a lying behaviour
+(`adversary.zombie.ZombieHook`). `--coalition` lists every colluding zombie of the
+run (this one included); they agree on their lie over Zenoh. Exit codes are the
+daemon's: 0 finished, 1 aborted, 2 bad usage or input, 128 + N after signal N.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import secrets
+import signal
+import sys
+import traceback
+from collections.abc import Sequence
+from types import FrameType
+
+import numpy as np
+
+from adversary.behaviours import BEHAVIOURS, Coalition
+from adversary.zombie import ZombieHook
+from swarmd import cli as swarmd_cli
+from swarmd.core.messages import DroneId
+from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig
+from swarmd.errors import ConfigError, SwarmError
+from swarmd.mission import Clue, Manifest, load_clue, load_manifest, protocol_params
+from swarmd.replay import EventLog
+from swarmd.transport import keys
+from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
+from swarmd.vehicle.base import VEHICLES, make_vehicle, spec_for
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors are ConfigErrors (one line on stderr, exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise ConfigError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="swarm-adversary", description="attacks on a geoswarm swarm")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    zombie = sub.add_parser(
+        "zombie",
+        help="a compromised insider: the real daemon with a lying behaviour",
+        description="Run a zombie drone. Every swarmd flag is accepted as well.",
+    )
+    zombie.add_argument("--strategy", required=True, choices=sorted(BEHAVIOURS))
+    zombie.add_argument("--from-step", type=int, default=0, help="first step at which it lies")
+    zombie.add_argument(
+        "--coalition", help="comma-separated ids of every colluding zombie (default: alone)"
+    )
+    zombie.add_argument("--seed", type=int, help="the coalition's RNG seed (default: random)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse, validate and run; returns the exit code (see the module docstring)."""
+    try:
+        own, rest = build_parser().parse_known_args(argv)
+        daemon_args = swarmd_cli.build_parser().parse_args(rest)
+        _check(daemon_args)
+        manifest = load_manifest(daemon_args.manifest)
+        clue = load_clue(daemon_args.clue, manifest)
+        hook = build_hook(manifest, clue, own)
+        return run_zombie(daemon_args, manifest, clue, hook)
+    except SwarmError as err:
+        print(f"swarm-adversary: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+def build_hook(manifest: Manifest, clue: Clue, own: argparse.Namespace) -> ZombieHook:
+    """The lying hook for drone `clue.drone_id`, from the zombie's own flags."""
+    me = DroneId(clue.drone_id)
+    if not 0 <= own.from_step < manifest.waypoints:
+        raise ConfigError(f"--from-step must be in [0, {manifest.waypoints - 1}]")
+    members = _coalition(own.coalition, manifest.drones) | {me}
+    seed = own.seed if own.seed is not None else secrets.randbits(63)
+    coalition = Coalition(
+        frozenset(members),
+        protocol_params(manifest),
+        own.strategy,
+        own.from_step,
+        np.random.default_rng(seed),
+    )
+    return ZombieHook.build(me, BEHAVIOURS[own.strategy](me, coalition))
+
+
+def run_zombie(args: argparse.Namespace, manifest: Manifest, clue: Clue, hook: ZombieHook) -> int:
+    """`swarmd`'s run, plus the coalition channel on the bus. The daemon is the real one."""
+    me = DroneId(clue.drone_id)
+    vehicle = make_vehicle(args.vehicle, spec_for(manifest, clue.drone_id, secrets.randbits(63)))
+    config = zenoh_config(
+        args.mode,
+        connect=args.zenoh_connect,
+        listen=args.zenoh_listen,
+        config_file=args.zenoh_config,
+        lease_s=args.lease,
+        multicast=False if args.no_multicast else None,
+    )
+    signals = _catch_signals()
+    log = EventLog(args.log, clue.drone_id)
+    subscriptions = [
+        keys.all_messages(manifest.mission_id),
+        keys.all_gnss_emitters(manifest.mission_id),
+        hook.subscription,
+    ]
+    try:
+        bus = ZenohBus.open(
+            config, manifest.mission_id, me, subscriptions, open_timeout_s=args.start_wait
+        )
+        try:
+            daemon_config = DaemonConfig(time_scale=args.time_scale, start_wait_s=args.start_wait)
+            daemon = Daemon(manifest, clue, bus, vehicle, log, config=daemon_config, outgoing=hook)
+            return daemon.run(lambda: signals[0] if signals else None).code
+        finally:
+            bus.close()
+    except SwarmError:
+        raise
+    except Exception:
+        traceback.print_exc()  # our own bug: loud, with the daemon's crash code
+        return EXIT_CRASHED
+    finally:
+        log.close()
+
+
+def _catch_signals() -> list[int]:
+    """SIGINT and SIGTERM only append to the list; the daemon's loop sees it and exits."""
+    caught: list[int] = []
+
+    def on_signal(signo: int, frame: FrameType | None) -> None:
+        caught.append(signo)  # no lock, no I/O: safe whatever the main thread was doing
+
+    for signo in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signo, on_signal)
+    return caught
+
+
+def _check(args: argparse.Namespace) -> None:
+    for flag, value in (("--time-scale", args.time_scale), ("--lease", args.lease)):
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"{flag} must be a positive number, got {value}")
+    if not (math.isfinite(args.start_wait) and args.start_wait >= 0):
+        raise ConfigError(f"--start-wait must be a non-negative number, got {args.start_wait}")
+    if args.vehicle not in VEHICLES:
+        raise ConfigError(f"--vehicle: unknown backend {args.vehicle!r}")
+    for flag, path in (("--manifest", args.manifest), ("--clue", args.clue)):
+        if not path.is_file():
+            raise ConfigError(f"{flag} {path}: no such file")
+    if args.log is not None and not args.log.parent.is_dir():
+        raise ConfigError(f"--log {args.log}: directory {args.log.parent} does not exist")
+
+
+def _coalition(text: str | None, drones: int) -> set[DroneId]:
+    if not text:
+        return set()
+    try:
+        ids = {DroneId(int(x)) for x in text.split(",") if x.strip()}
+    except ValueError:
+        raise ConfigError(f"--coalition must be comma-separated drone ids, got {text!r}") from None
+    bad = sorted(i for i in ids if not 0 <= i < drones)
+    if bad:
+        raise ConfigError(f"--coalition: {bad} not in the roster 0..{drones - 1}")
+    return ids
+
+
+if __name__ == "__main__":
+    sys.exit(main())

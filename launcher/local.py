@@ -1,0 +1,298 @@
+"""Spawning and supervising a swarm of local processes: router, drones, zombies.
+
+Every child is a fresh interpreter (`sys.executable -m ...`), never a fork: a Zenoh
+session must not cross a fork. Each starts in its own session
+(`start_new_session=True`), so a terminal's Ctrl-C reaches only the launcher, and
+the launcher signals each child's whole process group itself. On Linux each child
+also asks the kernel for SIGTERM if the launcher dies (PR_SET_PDEATHSIG), so even a
+`kill -9` of the launcher leaves no orphan behind.
+
+`Supervisor` is a context manager: however its block ends (normal exit, exception,
+Ctrl-C, SIGTERM turned into `Interrupted`), every child still running gets SIGTERM
+(and SIGCONT, so a frozen one can act on it), then SIGKILL after a grace, and is
+reaped. A router that dies mid-mission is restarted on the same port (`Swarm.tend`).
+
+Topologies: `router` starts one `swarm router` on a free loopback port and runs
+every drone in client mode connected to it. `peer` starts no router: each drone
+listens on its own port and connects to the first drones' ports; Zenoh's gossip
+discovers the rest. Multicast scouting is off in both, so concurrent runs on one
+machine never see each other.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+
+from swarmd.core.messages import DroneId
+from swarmd.errors import TransportError
+
+TERM_GRACE_S = 3.0
+READY_POLL_S = 0.05
+ROUTER_READY_S = 15.0
+ROUTER_BANNER = "router listening on"
+PEER_SEEDS = 2  # peers each drone connects to; gossip finds the others
+_PR_SET_PDEATHSIG = 1
+
+
+class Interrupted(Exception):  # noqa: N818 - the name reads as what happened
+    """SIGINT or SIGTERM reached the launcher; `signo` says which."""
+
+    def __init__(self, signo: int) -> None:
+        super().__init__(f"signal {signal.Signals(signo).name}")
+        self.signo = signo
+
+
+@dataclass
+class Child:
+    """One process the launcher started."""
+
+    name: str  # "router", "drone-3"
+    role: str  # "router", "drone" or "zombie"
+    drone: DroneId | None
+    argv: list[str]
+    popen: subprocess.Popen[bytes]
+    out_path: Path
+    started_at: float  # monotonic
+    stopped_by_us: bool = False
+    restarts: int = 0
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    @property
+    def returncode(self) -> int | None:
+        return self.popen.poll()
+
+    def frozen(self) -> bool:
+        """Whether the process is stopped (SIGSTOP): it runs no code, so it cannot exit."""
+        try:
+            stat = Path(f"/proc/{self.pid}/stat").read_text()
+        except OSError:
+            return False
+        return stat.rsplit(")", 1)[-1].split()[0] in ("T", "t")
+
+
+def _die_with_parent() -> None:
+    # Runs in the child between fork and exec: only a raw prctl, nothing that locks.
+    with contextlib.suppress(Exception):
+        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+@dataclass
+class Supervisor:
+    """Owns child processes; stops and reaps all of them on the way out."""
+
+    grace_s: float = TERM_GRACE_S
+    children: list[Child] = field(default_factory=list)
+
+    def spawn(
+        self, name: str, role: str, argv: list[str], out_path: Path, drone: DroneId | None = None
+    ) -> Child:
+        """Start `argv` in a new session, stdout and stderr to `out_path`."""
+        with out_path.open("ab") as out:
+            popen = subprocess.Popen(
+                argv,
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+                preexec_fn=_die_with_parent if sys.platform == "linux" else None,  # noqa: PLW1509
+            )
+        child = Child(name, role, drone, argv, popen, out_path, time.monotonic())
+        self.children.append(child)
+        return child
+
+    def running(self) -> list[Child]:
+        return [c for c in self.children if c.returncode is None]
+
+    def stop(self, children: list[Child]) -> None:
+        """SIGTERM (and SIGCONT) each group, SIGKILL what is left after the grace, reap."""
+        live = [c for c in children if c.returncode is None]
+        for child in live:
+            child.stopped_by_us = True
+            _signal_group(child, signal.SIGTERM)
+            _signal_group(child, signal.SIGCONT)  # a frozen process acts on SIGTERM only now
+        deadline = time.monotonic() + self.grace_s
+        while any(c.returncode is None for c in live) and time.monotonic() < deadline:
+            time.sleep(READY_POLL_S)
+        for child in live:
+            if child.returncode is None:
+                _signal_group(child, signal.SIGKILL)
+        for child in live:
+            child.popen.wait()
+            _signal_group(child, signal.SIGKILL)  # anything the child left in its group
+
+    def stop_all(self) -> None:
+        self.stop(self.children)
+
+    def __enter__(self) -> Supervisor:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        # Interrupts during the shutdown itself must not leave children behind.
+        previous = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            self.stop_all()
+        finally:
+            for signo, handler in previous.items():
+                signal.signal(signo, handler)
+
+
+def _signal_group(child: Child, signo: int) -> None:
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(child.pid, signo)  # the child leads its own session, so pgid == pid
+
+
+def free_ports(count: int) -> list[int]:
+    """`count` distinct loopback TCP ports that were free a moment ago."""
+    sockets = []
+    try:
+        for _ in range(count):
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.bind(("127.0.0.1", 0))
+            sockets.append(s)
+        return [s.getsockname()[1] for s in sockets]
+    finally:
+        for s in sockets:
+            s.close()
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+@dataclass(frozen=True)
+class SwarmSpec:
+    """What to start: the mission's files, who is a zombie, and the run's options."""
+
+    manifest_path: Path
+    clue_dir: Path
+    log_dir: Path
+    drones: int
+    zombies: dict[DroneId, str]  # zombie id -> strategy
+    from_step: int = 0
+    topology: str = "router"
+    time_scale: float = 1.0
+    start_wait_s: float = 60.0
+    lease_s: float = 1.0
+    seed: int = 0
+    python: str = sys.executable
+
+
+class Swarm:
+    """The router (if any) and every drone and zombie process of one run."""
+
+    def __init__(self, spec: SwarmSpec, supervisor: Supervisor) -> None:
+        self.spec, self.supervisor = spec, supervisor
+        self.router: Child | None = None
+        self.router_port: int | None = None
+        self.drones: dict[DroneId, Child] = {}
+        self.peer_ports: list[int] = []
+
+    def start(self) -> None:
+        """Start the router and wait until it listens, then every drone and zombie."""
+        if self.spec.topology == "router":
+            self.router_port = free_ports(1)[0]
+            self.router = self._start_router()
+        else:
+            self.peer_ports = free_ports(self.spec.drones)
+        for i in range(self.spec.drones):
+            self.drones[DroneId(i)] = self._start_drone(DroneId(i))
+
+    def tend(self) -> Child | None:
+        """Restart the router if it died; returns the new router child, if any."""
+        router = self.router
+        if router is None or router.returncode is None or router.stopped_by_us:
+            return None
+        restarted = self._start_router()
+        restarted.restarts = router.restarts + 1
+        self.router = restarted
+        return restarted
+
+    @property
+    def children(self) -> list[Child]:
+        return self.supervisor.children
+
+    def _start_router(self) -> Child:
+        assert self.router_port is not None
+        argv = [self.spec.python, "-m", "launcher.cli", "router", "--no-multicast"]
+        argv += ["--listen", endpoint(self.router_port), "--lease", str(self.spec.lease_s)]
+        out = self.spec.log_dir / "router.out"
+        child = self.supervisor.spawn("router", "router", argv, out)
+        _wait_for_banner(child, out.stat().st_size if out.exists() else 0)
+        return child
+
+    def _start_drone(self, drone: DroneId) -> Child:
+        s = self.spec
+        strategy = s.zombies.get(drone)
+        if strategy is None:
+            argv, role = [s.python, "-m", "swarmd.cli"], "drone"
+        else:
+            coalition = ",".join(str(int(z)) for z in sorted(s.zombies))
+            argv = [s.python, "-m", "adversary.cli", "zombie", "--strategy", strategy]
+            argv += ["--from-step", str(s.from_step), "--coalition", coalition]
+            argv += ["--seed", str(s.seed)]
+            role = "zombie"
+        argv += [
+            "--manifest", str(s.manifest_path),
+            "--clue", str(s.clue_dir / f"drone-{int(drone)}.json"),
+            "--log", str(s.log_dir / f"drone-{int(drone)}.jsonl"),
+            "--time-scale", repr(s.time_scale),
+            "--start-wait", repr(s.start_wait_s),
+            "--lease", repr(s.lease_s),
+            "--no-multicast",
+            *self._transport_flags(drone),
+        ]  # fmt: skip
+        out = s.log_dir / f"drone-{int(drone)}.out"
+        return self.supervisor.spawn(f"drone-{int(drone)}", role, argv, out, drone)
+
+    def _transport_flags(self, drone: DroneId) -> list[str]:
+        if self.spec.topology == "router":
+            assert self.router_port is not None
+            return ["--mode", "client", "--zenoh-connect", endpoint(self.router_port)]
+        flags = ["--mode", "peer", "--zenoh-listen", endpoint(self.peer_ports[drone])]
+        seeds = [i for i in range(min(PEER_SEEDS + 1, self.spec.drones)) if i != drone]
+        for i in seeds[:PEER_SEEDS]:
+            flags += ["--zenoh-connect", endpoint(self.peer_ports[i])]
+        return flags
+
+
+def _wait_for_banner(child: Child, offset: int) -> None:
+    """Block until the router prints its banner; TransportError if it dies or is slow."""
+    deadline = time.monotonic() + ROUTER_READY_S
+    while time.monotonic() < deadline:
+        if ROUTER_BANNER in _read_from(child.out_path, offset):
+            return
+        if child.returncode is not None:
+            tail = _read_from(child.out_path, offset).strip().splitlines()[-1:]
+            raise TransportError(f"the router exited ({child.returncode}): {' '.join(tail)}")
+        time.sleep(READY_POLL_S)
+    raise TransportError(f"the router did not report ready within {ROUTER_READY_S:.0f} s")
+
+
+def _read_from(path: Path, offset: int) -> str:
+    try:
+        with path.open("rb") as handle:
+            handle.seek(offset)
+            return handle.read().decode("utf-8", errors="replace")
+    except OSError:
+        return ""
+
+
+__all__ = ["Child", "Interrupted", "Supervisor", "Swarm", "SwarmSpec", "endpoint", "free_ports"]

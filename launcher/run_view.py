@@ -1,0 +1,117 @@
+"""The live view of `swarm run`: a progress bar and one status line, from the logs.
+
+Progress counts honest decisions (drones × steps). The status line shows the step
+the swarm is at (the furthest step any honest drone has reached), how many drones
+the honest drones see alive, how many have committed to and decided the current
+step, and every exclusion so far. Rich's own refresh thread is off (we refresh from
+the watch loop), so the launcher has one thread only and can spawn safely.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from types import TracebackType
+
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    SpinnerColumn,
+    TextColumn,
+    TimeElapsedColumn,
+)
+
+from launcher.local import SwarmSpec
+from launcher.logs import DroneLog
+from swarmd.core.messages import DroneId
+from swarmd.mission import Manifest
+
+COMMITTED = frozenset({"commit", "reveal", "decide", "hold"})
+
+
+class ProgressView:
+    """Context manager around a `rich.progress.Progress`; `update` from the watch loop."""
+
+    def __init__(self, console: Console, manifest: Manifest, spec: SwarmSpec) -> None:
+        self.manifest, self.spec = manifest, spec
+        self.honest = [DroneId(i) for i in range(spec.drones) if DroneId(i) not in spec.zombies]
+        self.progress = Progress(
+            SpinnerColumn(),
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("{task.fields[status]}"),
+            console=console,
+            auto_refresh=False,
+        )
+        total = len(self.honest) * manifest.waypoints
+        self.task = self.progress.add_task("starting", total=total, status="")
+
+    def __enter__(self) -> ProgressView:
+        self.progress.start()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.progress.refresh()
+        self.progress.stop()
+
+    def update(
+        self, logs: Mapping[DroneId, DroneLog], startup_s: float | None, router_restarts: int
+    ) -> None:
+        honest = [logs[d] for d in self.honest]
+        decided = sum(len(log.decisions) for log in honest)
+        description = self._description(honest, startup_s)
+        self.progress.update(
+            self.task,
+            completed=decided,
+            description=description,
+            status=self.status(logs, router_restarts),
+        )
+        self.progress.refresh()
+
+    def _description(self, honest: list[DroneLog], startup_s: float | None) -> str:
+        if startup_s is None:
+            started = sum(log.started for log in honest)
+            return f"starting {started}/{len(honest)} honest drones"
+        step = current_step(honest, self.manifest.waypoints)
+        return f"step {min(step + 1, self.manifest.waypoints)}/{self.manifest.waypoints}"
+
+    def status(self, logs: Mapping[DroneId, DroneLog], router_restarts: int) -> str:
+        """One line: roster, commits and decisions this step, exclusions, restarts."""
+        honest = [logs[d] for d in self.honest]
+        step = current_step(honest, self.manifest.waypoints)
+        if step >= self.manifest.waypoints:
+            return f"finished {len(honest)}/{len(honest)}"
+        alive = max((len(log.alive) for log in honest if log.started), default=0)
+        committed = sum(
+            log.step > step or (log.step == step and log.phase in COMMITTED) for log in honest
+        )
+        decided = sum(step in log.decisions for log in honest)
+        excluded = sorted({int(e.drone) for log in honest for _, e in log.exclusions})
+        parts = [
+            f"roster {alive}/{self.spec.drones}",
+            f"committed {committed}",
+            f"decided {decided}/{len(honest)}",
+        ]
+        if excluded:
+            parts.append(f"excluded {','.join(map(str, excluded))}")
+        aborted = sum(log.aborted is not None for log in honest)
+        if aborted:
+            parts.append(f"[red]aborted {aborted}[/]")
+        if router_restarts:
+            parts.append(f"router restarts {router_restarts}")
+        return " · ".join(parts)
+
+
+def current_step(honest: list[DroneLog], steps: int) -> int:
+    """The furthest step an honest drone is working on (K once all have finished)."""
+    if honest and all(log.finished for log in honest):
+        return steps
+    return max((log.step for log in honest), default=0)
