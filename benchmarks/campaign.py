@@ -7,6 +7,10 @@ Prints one JSON document. Run: `.venv/bin/python benchmarks/campaign.py`.
 - monte_carlo: 10^6 missions of K = 10 at n = 50, (λ1, λ2) = (1, 5). Target: under 2 s.
 - per_trial_loop: the same missions flown one at a time in plain Python (scalar numpy draws),
   on fewer missions, as missions per second; the speed-up is the ratio of the two rates.
+- simulator: full-protocol missions (`launcher.campaign_sim`) at n = 21 with K = 10 attacked
+  waypoints (11 protocol steps), as missions per second: a handful of (1, 1) campaign draws
+  that leave some drone alive, with the zombies staying and lying, and a few missions with no
+  attack (every step flown by all 21 drones). Planning is timed apart (once per n in a study).
 """
 
 from __future__ import annotations
@@ -22,10 +26,22 @@ import numpy as np
 
 from launcher.campaign import Attack, Criterion, Quorum, success_curve
 from launcher.campaign_mc import simulate_missions
+from launcher.campaign_sim import (
+    NO_SURVIVORS,
+    CampaignDraw,
+    SimSettings,
+    Variant,
+    draw_campaign,
+    fly_trial,
+    plan_for,
+)
+from launcher.plan import PlannedMission
 
 FIG9 = (Attack(1, 1), Attack(1, 5), Attack(2, 5), Attack(2, 10))
 MC_ATTACK, MC_DRONES, MC_WAYPOINTS = Attack(1, 5), 50, 10
 MC_MISSIONS, LOOP_MISSIONS = 1_000_000, 20_000
+SIM_ATTACK, SIM_DRONES, SIM_WAYPOINTS = Attack(1, 1), 21, 10
+SIM_MISSIONS, SIM_QUIET_MISSIONS = 6, 3
 
 
 def best_of(repeats: int, work: Callable[[], object]) -> float:
@@ -145,6 +161,52 @@ def _agrees(probability: float, successes: int, trials: int) -> bool:
     return bool(abs(successes / trials - probability) <= 4.0 * sigma)
 
 
+def simulator_figures() -> dict[str, object]:
+    """Full-protocol missions per second at n = 21, K = 10 (one planned mission)."""
+    settings = SimSettings(waypoints=SIM_WAYPOINTS, seed=1)
+    start = time.perf_counter()
+    planned = plan_for(SIM_DRONES, settings)
+    plan_seconds = time.perf_counter() - start
+    attacked = _fly_all(planned, _flyable_draws(SIM_MISSIONS), Variant.STAY)
+    quiet = CampaignDraw(SIM_DRONES, SIM_WAYPOINTS + 1, (), ())
+    unattacked = _fly_all(planned, [quiet] * SIM_QUIET_MISSIONS, Variant.STAY)
+    return {
+        "drones": SIM_DRONES,
+        "waypoints": SIM_WAYPOINTS,
+        "mission_steps": SIM_WAYPOINTS + 1,
+        "m_star": planned.manifest.m_star,
+        "plan_seconds": round(plan_seconds, 3),
+        "campaign": {"attack": [SIM_ATTACK.zombie_rate, SIM_ATTACK.capture_rate], **attacked},
+        "no_attack": unattacked,
+    }
+
+
+def _flyable_draws(count: int) -> list[CampaignDraw]:
+    # Draws that leave nobody are scored without flying, so they would time nothing.
+    rng, draws = np.random.default_rng(4), list[CampaignDraw]()
+    while len(draws) < count:
+        draw = draw_campaign(SIM_ATTACK, SIM_DRONES, SIM_WAYPOINTS, rng)
+        if draw.survivors:
+            draws.append(draw)
+    return draws
+
+
+def _fly_all(
+    planned: PlannedMission, draws: list[CampaignDraw], variant: Variant
+) -> dict[str, object]:
+    start = time.perf_counter()
+    trials = [fly_trial(planned, draw, variant, "collude", seed) for seed, draw in enumerate(draws)]
+    seconds = time.perf_counter() - start
+    assert all(t.outcome != NO_SURVIVORS for t in trials)  # every one of them was flown
+    return {
+        "variant": variant.value,
+        "missions": len(trials),
+        "successes": sum(t.success for t in trials),
+        "seconds": round(seconds, 3),
+        "missions_per_second": round(len(trials) / seconds, 3) if seconds > 0 else None,
+    }
+
+
 def main() -> int:
     """Measure and print the figures as JSON."""
     figures = {
@@ -152,6 +214,7 @@ def main() -> int:
         "numpy": np.__version__,
         "exact_model": exact_model_figures(),
         "monte_carlo": monte_carlo_figures(),
+        "simulator": simulator_figures(),
     }
     json.dump(figures, sys.stdout, indent=2)
     sys.stdout.write("\n")
