@@ -1,0 +1,334 @@
+"""`swarm run`, `swarm demo` and `swarm-adversary zombie` as real processes on 127.0.0.1.
+
+Each mission test starts `swarm run DIR --json` as a subprocess in its own session
+(as a user's shell would), disturbs it (kill -9 a drone, SIGSTOP one, kill the
+router, Ctrl-C the launcher) by pids from DIR/results/processes.json, and checks the
+exit code and summary.json. The `runs` fixture kills the launcher's group and, if
+the launcher could not clean up after itself, every process it had started.
+
+Missions are small and flown at --time-scale 20, so the module takes about two
+minutes on a 2-core machine; deadlines are generous and every wait polls.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from adversary import cli as adversary_cli
+from launcher import cli
+from tests.integration.conftest import wait_until
+
+pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
+
+SCALE = "20"
+MISSION_S = 150.0  # wall deadline for one small mission, start-up included
+START_S = 60.0
+
+
+# ---- harness -------------------------------------------------------------------------------
+
+
+def plan(directory: Path, *, drones: int, dim: int, waypoints: int, faults: int, seed: int) -> Path:
+    argv = ["plan", "--out", str(directory), "--drones", str(drones), "--dim", str(dim)]
+    argv += ["--waypoints", str(waypoints), "--faults", str(faults), "--seed", str(seed)]
+    assert cli.main(argv) == 0
+    return directory
+
+
+@pytest.fixture(scope="module")
+def mission_2d(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """7 drones, d = 2, 3 waypoints, f = 1 (certified): re-flown by several tests."""
+    return plan(tmp_path_factory.mktemp("m2d"), drones=7, dim=2, waypoints=3, faults=1, seed=1)
+
+
+def log_events(mission: Path, drone: int) -> list[dict[str, Any]]:
+    path = mission / "results" / "logs" / f"drone-{drone}.jsonl"
+    events = []
+    for line in path.read_text().splitlines() if path.exists() else []:
+        with contextlib.suppress(ValueError):
+            events.append(json.loads(line))
+    return events
+
+
+def at_step(mission: Path, drone: int, step: int, phase: str) -> bool:
+    return any(
+        e["event"] == "phase" and e["step"] == step and e["phase"] == phase
+        for e in log_events(mission, drone)
+    )
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")  # a zombie awaiting its reaper is gone
+
+
+def processes_naming(text: str) -> list[int]:
+    """Live pids whose command line mentions `text` (the mission directory)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and int(entry.name) != os.getpid():
+            with contextlib.suppress(OSError):
+                cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+                if text in cmdline and pid_alive(int(entry.name)):
+                    found.append(int(entry.name))
+    return found
+
+
+@dataclass
+class Run:
+    mission: Path
+    popen: subprocess.Popen[bytes]
+
+    def processes(self) -> list[dict[str, Any]]:
+        path = self.mission / "results" / "processes.json"
+        return list(json.loads(path.read_text())) if path.exists() else []
+
+    def pid_of(self, name: str) -> int:
+        return next(int(p["pid"]) for p in self.processes() if p["name"] == name)
+
+    def honest(self) -> list[int]:
+        return [int(p["drone"]) for p in self.processes() if p["role"] == "drone"]
+
+    def started(self) -> bool:
+        drones = [p for p in self.processes() if p["drone"] is not None]
+        return bool(drones) and all(
+            any(e["event"] == "start" for e in log_events(self.mission, int(p["drone"])))
+            for p in drones
+        )
+
+    def finish(self, timeout_s: float = MISSION_S) -> tuple[int, dict[str, Any]]:
+        code = self.popen.wait(timeout=timeout_s)
+        summary = json.loads((self.mission / "results" / "summary.json").read_text())
+        return code, summary
+
+
+@dataclass
+class Runs:
+    started: list[Run] = field(default_factory=list)
+
+    def start(self, mission: Path, *flags: str) -> Run:
+        with (mission.parent / f"{mission.name}.stdout").open("wb") as out:
+            argv = [sys.executable, "-m", "launcher.cli", "run", str(mission), "--json"]
+            popen = subprocess.Popen(
+                [*argv, "--time-scale", SCALE, *flags],
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+        run = Run(mission, popen)
+        self.started.append(run)
+        return run
+
+    def cleanup(self) -> None:
+        for run in self.started:
+            if run.popen.poll() is not None:
+                continue  # it exited, so it reaped its own children
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(run.popen.pid, signal.SIGKILL)
+            run.popen.wait()
+            for proc in run.processes():
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(int(proc["pid"]), signal.SIGKILL)
+
+
+@pytest.fixture
+def runs() -> Iterator[Runs]:
+    started = Runs()
+    try:
+        yield started
+    finally:
+        started.cleanup()
+
+
+def copy_mission(source: Path, target: Path) -> Path:
+    """A private copy of a planned mission (each run writes its own results/)."""
+    target.mkdir()
+    for name in ("manifest.json", "truth.json"):
+        (target / name).write_bytes((source / name).read_bytes())
+    (target / "clues").mkdir()
+    for clue in (source / "clues").iterdir():
+        (target / "clues" / clue.name).write_bytes(clue.read_bytes())
+    return target
+
+
+def assert_no_wrong(summary: dict[str, Any]) -> None:
+    assert summary["wrong_decisions"] == 0
+    for step in summary["steps"]:
+        assert step["wrong_decisions"] == 0
+
+
+# ---- missions --------------------------------------------------------------------------------
+
+
+def test_seven_honest_drones_in_2d(mission_2d: Path, tmp_path: Path, runs: Runs) -> None:
+    mission = copy_mission(mission_2d, tmp_path / "honest")
+    code, summary = runs.start(mission).finish()
+    assert code == 0, summary["outcome"]
+    assert summary["success"] and summary["mode"] == "run"
+    assert summary["honest_finished"] == summary["honest_total"] == 7
+    assert_no_wrong(summary)
+    drones = [p for p in summary["processes"] if p["role"] == "drone"]
+    assert len({p["pid"] for p in drones}) == 7  # seven distinct OS processes
+    assert all(p["exit_code"] == 0 for p in drones)
+    assert summary["startup_s"] > 0
+    assert (mission / "results" / "mission.png").stat().st_size > 10_000
+    assert all((mission / "results" / "logs" / f"drone-{i}.jsonl").exists() for i in range(7))
+
+
+def test_ten_drones_in_3d_with_certified_zombies(tmp_path: Path, runs: Runs) -> None:
+    mission = plan(tmp_path / "m3d", drones=10, dim=3, waypoints=3, faults=2, seed=2)
+    run = runs.start(mission, "--zombies", "2", "--strategy", "tangent", "--topology", "peer")
+    code, summary = run.finish()
+    assert code == 0, summary["outcome"]
+    assert len(summary["liars"]) == 2 and summary["honest_total"] == 8
+    assert_no_wrong(summary)
+    zombies = [p for p in summary["processes"] if p["role"] == "zombie"]
+    assert sorted(p["drone"] for p in zombies) == summary["liars"]
+
+
+def test_zombies_over_the_budget_abort_and_never_follow_a_fake(
+    mission_2d: Path, tmp_path: Path, runs: Runs
+) -> None:
+    mission = copy_mission(mission_2d, tmp_path / "over")
+    code, summary = runs.start(mission, "--zombies", "3", "--strategy", "collude").finish()
+    assert code == 1
+    assert summary["outcome"] == "aborted" and summary["aborted_at_steps"]
+    assert_no_wrong(summary)
+
+
+# ---- faults --------------------------------------------------------------------------------
+
+
+def test_kill_9_of_a_drone_mid_step(mission_2d: Path, tmp_path: Path, runs: Runs) -> None:
+    mission = copy_mission(mission_2d, tmp_path / "kill")
+    run = runs.start(mission)
+    wait_until(run.started, START_S, "every drone to start")
+    victim = run.honest()[-1]
+    wait_until(lambda: at_step(mission, victim, 1, "commit"), MISSION_S, "step 1 commits")
+    os.kill(run.pid_of(f"drone-{victim}"), signal.SIGKILL)
+    code, summary = run.finish()
+    assert code == 0, summary["outcome"]
+    assert summary["lost"] == [victim]
+    assert summary["honest_finished"] == summary["honest_total"] == 6
+    assert_no_wrong(summary)
+
+
+def test_sigstop_of_a_drone_drops_it_by_lease(mission_2d: Path, tmp_path: Path, runs: Runs) -> None:
+    mission = copy_mission(mission_2d, tmp_path / "stop")
+    run = runs.start(mission)
+    wait_until(run.started, START_S, "every drone to start")
+    victim = run.honest()[0]
+    wait_until(lambda: at_step(mission, victim, 1, "fly"), MISSION_S, "step 1")
+    frozen = run.pid_of(f"drone-{victim}")
+    os.kill(frozen, signal.SIGSTOP)
+    code, summary = run.finish()
+    assert code == 0, summary["outcome"]
+    assert summary["lost"] == [victim]
+    assert_no_wrong(summary)
+    others = [d for d in range(7) if d != victim]
+    dropped = [
+        e for e in log_events(mission, others[0]) if e["event"] == "membership"
+    ]  # its peers saw the frozen drone's token go
+    assert any(victim not in e["alive"] for e in dropped)
+    assert not pid_alive(frozen)
+
+
+def test_router_killed_mid_mission_is_restarted(
+    mission_2d: Path, tmp_path: Path, runs: Runs
+) -> None:
+    mission = copy_mission(mission_2d, tmp_path / "router")
+    run = runs.start(mission)
+    wait_until(run.started, START_S, "every drone to start")
+    wait_until(lambda: at_step(mission, 0, 1, "fly"), MISSION_S, "step 1")
+    os.kill(run.pid_of("router"), signal.SIGKILL)
+    code, summary = run.finish()
+    assert code == 0, summary["outcome"]
+    assert summary["router_restarts"] >= 1
+    assert summary["lost"] == []
+    assert_no_wrong(summary)
+
+
+def test_ctrl_c_leaves_no_process_and_no_port(mission_2d: Path, tmp_path: Path, runs: Runs) -> None:
+    mission = copy_mission(mission_2d, tmp_path / "ctrlc")
+    run = runs.start(mission, "--zombies", "1", "--strategy", "random")
+    wait_until(run.started, START_S, "every drone to start")
+    pids = [int(p["pid"]) for p in run.processes()]
+    router_argv = next(p["argv"] for p in run.processes() if p["role"] == "router")
+    port = int(router_argv[router_argv.index("--listen") + 1].rsplit(":", 1)[1])
+    os.kill(run.popen.pid, signal.SIGINT)
+    assert run.popen.wait(timeout=30) == 128 + signal.SIGINT
+    assert [pid for pid in pids if pid_alive(pid)] == []
+    assert processes_naming(str(mission)) == []
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind(("127.0.0.1", port))  # nobody listens on the router's port any more
+    summary = json.loads((mission / "results" / "summary.json").read_text())
+    assert summary["ended"] == "interrupted" and not summary["success"]
+
+
+# ---- bad input -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", "/nonexistent/mission"],
+        ["run", "{m}", "--zombies", "99"],
+        ["run", "{m}", "--from-step", "7"],
+        ["run", "{m}", "--time-scale", "0"],
+        ["run", "{m}", "--time-scale", "nan"],
+        ["run", "{m}", "--strategy", "nonsense"],
+        ["run", "{m}", "--topology", "mesh"],
+        ["run", "{m}", "--timeout", "-1"],
+        ["demo", "--time-scale", "x"],
+    ],
+)
+def test_bad_input_to_swarm_run_is_exit_2(
+    argv: list[str], mission_2d: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert cli.main([a.replace("{m}", str(mission_2d)) for a in argv]) == 2
+    assert capsys.readouterr().err.strip()  # one clear line, no traceback
+    assert not (mission_2d / "results" / "processes.json").exists()
+
+
+ZOMBIE = ["zombie", "--strategy", "collude", "--manifest", "{m}/manifest.json", "--clue", "{c}"]
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        [],
+        ["zombie"],
+        ["zombie", "--strategy", "collude", "--manifest", "{m}/manifest.json"],
+        [*ZOMBIE[:2], "bogus", *ZOMBIE[3:]],
+        [*ZOMBIE, "--from-step", "9"],
+        [*ZOMBIE, "--coalition", "1,x"],
+        [*ZOMBIE, "--coalition", "42"],
+        [*ZOMBIE, "--time-scale", "-3"],
+        [*ZOMBIE[:4], "{m}/truth.json", *ZOMBIE[5:]],
+        [*ZOMBIE[:6], "{m}/clues/nonexistent.json"],
+    ],
+)
+def test_bad_input_to_swarm_adversary_is_exit_2(
+    argv: list[str], mission_2d: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    clue = mission_2d / "clues" / "drone-0.json"
+    filled = [a.replace("{m}", str(mission_2d)).replace("{c}", str(clue)) for a in argv]
+    assert adversary_cli.main(filled) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and "Traceback" not in err
