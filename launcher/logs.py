@@ -25,7 +25,6 @@ from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
 
 READ_CHUNK = 1 << 20
-_PEER_KEYS = ("excluded", "peer", "accused")  # where an `excluded` line may name the peer
 
 
 @dataclass
@@ -76,7 +75,7 @@ class DroneLog:
         handler = _HANDLERS.get(str(obj["event"]))
         if handler is not None:
             handler(self, obj)
-        # An `excluded` line may name the excluded peer in "drone": the logger's own id
+        # An `excluded` line names the excluded peer in "drone": the logger's own id
         # comes from any other line.
         if self.drone is None and obj["event"] != "excluded" and obj.get("drone") is not None:
             self.drone = DroneId(int(obj["drone"]))
@@ -170,8 +169,8 @@ def _on_withdrew(log: DroneLog, obj: dict[str, Any]) -> None:
 
 
 def _on_excluded(log: DroneLog, obj: dict[str, Any]) -> None:
-    peer = next(obj[k] for k in (*_PEER_KEYS, "drone") if obj.get(k) is not None)
-    excluded = ev.Excluded(DroneId(int(peer)), str(obj["reason"]))
+    # Here "drone" is the excluded peer, not the logger (see swarmd.replay).
+    excluded = ev.Excluded(DroneId(int(obj["drone"])), str(obj["reason"]))
     log.exclusions.append((int(obj["step"]), excluded))
 
 

@@ -1,0 +1,171 @@
+"""Drone logs -> DroneRecord (launcher.logs) and the mission plot (launcher.plot).
+
+Logs are written with the daemon's own `swarmd.replay.EventLog`, so these tests
+hold the reader to the writer's real format. No sockets, no sleeps.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from launcher import plot
+from launcher.logs import DroneLog, LogTail, read_log
+from launcher.plan import PlanRequest, plan_mission
+from launcher.report import summarize
+from launcher.sim import SimConfig, simulate
+from swarmd.core import events as ev
+from swarmd.core.messages import DroneId
+from swarmd.mission import Manifest, Truth
+from swarmd.replay import EventLog
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def planned() -> tuple[Manifest, Truth, list[object]]:
+    mission = plan_mission(PlanRequest(drones=7, dim=2, seed=3, waypoints=2, faults=1))
+    return mission.manifest, mission.truth, list(mission.clues)
+
+
+def write_mission_log(path: Path, drone: int, *, finish: bool = True) -> None:
+    """The lines a daemon writes for a two-step mission (fields as swarmd.daemon logs them)."""
+    log = EventLog(path, drone, wall_clock=lambda: 1000.0)
+    log.write("start", 0.0, mission_id="m", drone=drone, pid=4242, time_scale=10.0,
+              roster=[0, 1, 2], alive=[0, 1, 2], waited_s=0.5)  # fmt: skip
+    log.write("phase", 0.0, step=0, attempt=0, phase="fly")
+    log.write("fly", 0.0, step=0, target_enu_m=[10.0, 20.0])
+    reports = [[0, [1.0, 2.0]], [1, [3.0, 4.0]], [2, [500.0, 500.0]]]
+    log.write("abstained", 30.0, step=0, attempt=0, reason="no_support", reports=reports,
+              threshold=3)  # fmt: skip
+    log.write("decided", 40.0, step=0, attempt=1, waypoint_enu_m=[5.0, 6.0], inliers=[0, 1],
+              outliers=[2], adopted=False, reports=reports, threshold=2)  # fmt: skip
+    log.write("excluded", 41.0, step=0, drone=2, reason="strikes")
+    log.write("phase", 41.0, step=1, attempt=0, phase="commit")
+    log.write("membership", 42.0, alive=[0, 1])
+    log.write("decided", 80.0, step=1, attempt=0, waypoint_enu_m=[7.0, 8.0], inliers=[0, 1],
+              outliers=[], adopted=True, reports=[], threshold=0)  # fmt: skip
+    if finish:
+        log.write("finished", 80.0, waypoint_enu_m=[7.0, 8.0])
+        log.write("exit", 81.0, code=0, reason="finished", rejections={"stale_step": 3},
+                  queue_overflow=0)  # fmt: skip
+    log.close()
+
+
+def test_a_daemon_log_folds_into_a_drone_record(tmp_path: Path) -> None:
+    path = tmp_path / "drone-1.jsonl"
+    write_mission_log(path, 1)
+    log = read_log(path)
+    assert (log.drone, log.pid, log.time_scale, log.exit_code) == (1, 4242, 10.0, 0)
+    assert log.bad_lines == 0 and log.finished and log.exited
+    assert log.rejections == Counter({"stale_step": 3})
+    assert log.mission_time_s == 81.0
+    assert log.alive == {0, 1} and (log.step, log.phase) == (1, "done")
+    assert log.targets == [(0, (10.0, 20.0))]
+    # An `excluded` line names the excluded peer in "drone"; the logger stays drone 1.
+    assert log.exclusions == [(0, ev.Excluded(DroneId(2), "strikes"))]
+    record = log.record(liar=False)
+    assert record.decisions[0].attempt == 1  # the retry's decision is the one followed
+    assert record.decisions[0].reports[2] == (DroneId(2), (500.0, 500.0))
+    assert record.decisions[1].adopted and record.finished
+    assert log.abstentions[0].reason == "no_support"
+
+
+def test_records_feed_the_summary_shape(tmp_path: Path, planned: tuple) -> None:  # type: ignore[type-arg]
+    manifest, truth, _ = planned
+    logs = []
+    for drone in range(manifest.drones):
+        path = tmp_path / f"drone-{drone}.jsonl"
+        write_mission_log(path, drone)
+        logs.append(read_log(path).record(liar=drone == 6))
+    summary = summarize(manifest, truth, logs, Counter(), {"mode": "run"})
+    assert summary["honest_total"] == 6 and summary["liars"] == [6]
+    assert [s["decided"] for s in summary["steps"]] == [6, 6]
+
+
+def test_a_truncated_last_line_is_read_once_complete(tmp_path: Path) -> None:
+    path = tmp_path / "drone-0.jsonl"
+    write_mission_log(path, 0, finish=False)
+    line = json.dumps({"t_wall": 1.0, "t_mission": 90.0, "drone": 0, "event": "finished",
+                       "waypoint_enu_m": [7.0, 8.0]})  # fmt: skip
+    with path.open("a") as out:
+        out.write(line[:25])  # the writer is mid-line
+    tail = LogTail(path)
+    tail.poll()
+    assert not tail.log.finished and tail.log.bad_lines == 0
+    with path.open("a") as out:
+        out.write(line[25:] + "\n")
+    assert tail.poll()
+    assert tail.log.finished and tail.log.bad_lines == 0
+
+
+def test_a_killed_writers_half_line_is_counted_not_raised(tmp_path: Path) -> None:
+    path = tmp_path / "drone-0.jsonl"
+    write_mission_log(path, 0, finish=False)
+    with path.open("a") as out:
+        out.write('{"t_wall": 1.0, "event": "fini')
+    log = read_log(path)
+    assert log.bad_lines == 1 and not log.finished
+    assert set(log.decisions) == {0, 1}  # everything before it is intact
+
+
+@pytest.mark.parametrize(
+    "line",
+    [
+        "not json",
+        "[1, 2, 3]",
+        '{"drone": 0}',
+        '{"event": "decided", "step": "zero"}',
+        '{"event": "decided", "step": 0, "attempt": 0, "waypoint_enu_m": 5}',
+        '{"event": "excluded", "step": 0}',
+        '{"event": "exit", "code": null}',
+    ],
+)
+def test_malformed_lines_never_raise(line: str) -> None:
+    log = DroneLog()
+    log.feed_line(line)
+    assert log.bad_lines == 1 and log.lines == 0
+
+
+def test_a_missing_log_is_an_empty_one(tmp_path: Path) -> None:
+    tail = LogTail(tmp_path / "absent.jsonl")
+    assert not tail.poll(final=True)
+    assert not tail.log.started and tail.log.drone is None
+
+
+# ---- the plot ----------------------------------------------------------------------------------
+
+
+def test_plot_of_a_simulated_3d_mission(tmp_path: Path) -> None:
+    mission = plan_mission(PlanRequest(drones=9, dim=3, seed=7, waypoints=2, faults=2))
+    outcome = simulate(
+        mission.manifest, list(mission.clues), mission.truth, SimConfig(zombies=2, seed=1)
+    )
+    picture = plot.from_sim(outcome)
+    assert picture.dim == 3 and picture.liars == outcome.liars
+    assert all(picture.decisions[s] for s in range(2))
+    reporters = {d for step in picture.reports for d, _ in step}
+    assert outcome.liars <= reporters  # the liars' points are drawn (and marked)
+    path = plot.render(picture, tmp_path / "mission.png")
+    assert path.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_plot_from_logs_leaves_out_liars_and_lost_drones(
+    tmp_path: Path,
+    planned: tuple,  # type: ignore[type-arg]
+) -> None:
+    manifest, truth, _ = planned
+    logs = {}
+    for drone in range(manifest.drones):
+        write_mission_log(tmp_path / f"drone-{drone}.jsonl", drone)
+        logs[DroneId(drone)] = read_log(tmp_path / f"drone-{drone}.jsonl")
+    liars, lost = frozenset({DroneId(2)}), frozenset({DroneId(5)})
+    picture = plot.from_logs(manifest, truth, logs, liars=liars, lost=lost)
+    assert len(picture.decisions[0]) == manifest.drones - 2
+    # Reports are the union over honest solvers, each distinct point once.
+    assert sorted(d for d, _ in picture.reports[0]) == [0, 1, 2]
+    path = plot.render(picture, tmp_path / "mission.png")
+    assert path.read_bytes()[:8] == PNG_MAGIC
