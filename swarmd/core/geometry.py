@@ -69,6 +69,7 @@ __all__ = [
 EXHAUSTIVE_LIMIT = 2_000  # max number of (d+1)-subsets searched exhaustively
 DEFAULT_CONFIDENCE = 1.0 - 1e-9  # RANSAC: chance of drawing one all-inlier subset
 MAX_RANSAC_TRIALS = 100_000
+MIN_RANSAC_TRIALS = 64  # one batch, even when the bound says a single draw would do
 UNIT_TOLERANCE = 1e-6
 REFIT_ROUNDS = 3
 PROMOTED_CANDIDATES = 4  # sub-threshold candidates refitted per batch when none reach it
@@ -185,7 +186,7 @@ class _Search:
     def exhaustive(self) -> SolveResult:
         m, dim = self.points.shape
         index = _all_subsets(m, dim + 1)
-        masks = self._candidate_masks(index)
+        masks = np.vstack([self._candidate_masks(index), self._everyone()])
         return self._settle(masks, masks, "exhaustive", len(index))
 
     def ransac(self, rng: np.random.Generator, confidence: float) -> SolveResult:
@@ -193,17 +194,25 @@ class _Search:
         # Draws are with replacement (fast); duplicates come out degenerate, so the
         # budget is divided by the chance that d + 1 draws are distinct.
         distinct = math.prod((m - i) / m for i in range(dim + 1))
-        budget = math.ceil(ransac_trials(m, self.threshold, dim, confidence) / distinct)
-        done, batch, seen = 0, 64, np.zeros((0, m), dtype=bool)
+        trials = ransac_trials(m, self.threshold, dim, confidence)
+        budget = max(MIN_RANSAC_TRIALS, math.ceil(trials / distinct))
+        done, batch, seen = 0, MIN_RANSAC_TRIALS, np.zeros((0, m), dtype=bool)
         while done < budget:
             size = min(batch, budget - done)
             fresh = self._candidate_masks(rng.integers(0, m, size=(size, dim + 1)))
+            if done == 0:
+                fresh = np.vstack([fresh, self._everyone()])
             seen = np.vstack([seen, fresh])
             done, batch = done + size, batch * 2
             result = self._settle(fresh, seen, "ransac", done)
             if isinstance(result, Solution) or result.reason == NoDecisionReason.AMBIGUOUS:
                 return result
         return self._no_decision("ransac", done)
+
+    def _everyone(self) -> BoolArray:
+        """The candidate 'all reports agree': the exact spheres through d + 1 noisy
+        reports can each miss one report that a least-squares fit of all of them keeps."""
+        return np.ones((1, len(self.points)), dtype=bool)
 
     def _candidate_masks(self, index: IntArray) -> BoolArray:
         """Distinct inlier masks of the exact spheres through each subset, best first.

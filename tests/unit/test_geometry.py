@@ -162,3 +162,34 @@ def test_theorem_is_tight_with_exact_points(dim: int, faults: int, limit: int) -
     assert isinstance(result, Solution)
     assert np.linalg.norm(result.waypoint - truth) < 1e-6
     assert set(result.outliers) == set(range(len(pts) - faults, len(pts)))
+
+
+def test_a_sphere_that_fits_every_report_is_found_even_if_no_exact_fit_holds_all() -> None:
+    # Every exact sphere through 4 of these 6 noisy reports leaves one out by > 9 m,
+    # yet a least-squares sphere holds all six within 4 m.
+    pts = [
+        [-570.014, 392.109, -69.748],
+        [-416.047, 404.129, -118.726],
+        [-509.326, 383.581, -193.502],
+        [-411.256, 499.552, -45.785],
+        [-514.041, 603.255, -99.071],
+        [-618.621, 482.9, -142.369],
+    ]
+    v = [0.7844166762835242, -0.4464069270620437, 0.43059416326667954]
+    result = solve(pts, v, tolerance_m=6.0, threshold=6)
+    assert isinstance(result, Solution) and result.outliers == ()
+
+
+def test_ransac_decides_when_every_report_must_be_an_inlier() -> None:
+    # Liars going silent leave T equal to the number of reports: the trial bound then
+    # says one draw suffices, which noisy exact fits cannot honour.
+    rng = np.random.default_rng(5)
+    centre, radius = np.zeros(3), 300.0
+    for seed in range(20):
+        noise = rng.normal(scale=2.0, size=(71, 3))
+        noise *= np.minimum(1.0, 4.0 / np.linalg.norm(noise, axis=1, keepdims=True))
+        pts = on_sphere(centre, radius, 71, rng) + noise
+        result = solve(
+            pts, unit([0, 0, 1]), tolerance_m=6.0, threshold=71, rng=np.random.default_rng(seed)
+        )
+        assert isinstance(result, Solution), (seed, result)
