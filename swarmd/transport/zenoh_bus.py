@@ -17,7 +17,9 @@ In client mode the router is our only link. When it is lost every remote token
 vanishes at once, which says nothing about the drones, only about us; so while no
 router is connected `alive()` keeps the last view, and for `rejoin_grace_s` after
 reconnecting it only adds drones (they re-declare one by one as they reconnect).
-In peer mode a lost peer is a lost peer, and the view follows the tokens.
+In peer mode a lost peer is a lost peer, and the view follows the tokens. In both
+modes a departure counts once the token has stayed gone for REMOVAL_CONFIRM_S (0.2 s):
+when the router goes, remote tokens can vanish a moment before the session notices.
 
 `close()` undeclares the subscribers and the token, then closes the session: with
 callback subscribers left declared, a process can hang on exit and keep its token.
@@ -44,6 +46,7 @@ DEFAULT_LEASE_S = 1.0
 DEFAULT_QUEUE_LIMIT = 65_536
 DEFAULT_REJOIN_GRACE_S = 3.0
 OPEN_RETRY_S = 0.2
+REMOVAL_CONFIRM_S = 0.2  # wall: a token must stay gone this long to count as a departure
 MODES = ("client", "peer", "router")
 # Reconnect to a restarted router quickly (zenoh's default starts at 1 s, up to 4 s).
 RECONNECT_RETRY = "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}"
@@ -155,6 +158,7 @@ class ZenohBus:
         self._view: frozenset[DroneId] = frozenset({me})
         self._holding = False
         self._grace_until = 0.0
+        self._absent_since: dict[DroneId, float] = {}
         self._closed = False
         self._token = session.liveliness().declare_token(keys.alive(mission, me))
         self._subscribers: list[zenoh.Subscriber[None]] = [
@@ -241,14 +245,24 @@ class ZenohBus:
 
     def alive(self) -> frozenset[DroneId]:
         with self._lock:
-            current = frozenset(self._present) | {self.me}
+            present = frozenset(self._present) | {self.me}
         now = time.monotonic()
         if self.client_mode and not self.session.info.routers_zid():
             self._holding = True  # no router: we know nothing new about the others
             return self._view
         if self._holding:
             self._holding, self._grace_until = False, now + self.rejoin_grace_s
-        self._view = self._view | current if now < self._grace_until else current
+        for drone in self._view - present:
+            self._absent_since.setdefault(drone, now)
+        for drone in present:
+            self._absent_since.pop(drone, None)
+        if now < self._grace_until:
+            self._view = self._view | present
+            return self._view
+        # A departure counts once it has lasted REMOVAL_CONFIRM_S: when the router goes,
+        # tokens can vanish a moment before the session reports the router gone.
+        kept = {d for d in self._view - present if now - self._absent_since[d] < REMOVAL_CONFIRM_S}
+        self._view = present | kept
         return self._view
 
     def close(self) -> None:

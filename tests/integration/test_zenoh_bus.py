@@ -183,3 +183,30 @@ def test_zenoh_is_imported_only_by_the_bus() -> None:
         if "import zenoh" in p.read_text(encoding="utf-8")
     )
     assert users == ["swarmd/transport/zenoh_bus.py"]
+
+
+@pytest.mark.integration
+def test_a_router_restart_mid_mission_loses_nothing(procs: Processes, mission: Path) -> None:
+    port = free_port()
+    router = procs.router("router", port)
+    drones = [procs.swarmd(mission, i, port, "--time-scale", "5") for i in range(5)]
+    log0 = procs.workdir / "drone-0.jsonl"
+
+    def measuring() -> bool:  # the outage then hits the commit and reveal exchange
+        return log0.exists() and '"phase": "measure"' in log0.read_text()
+
+    wait_until(measuring, 240.0, "drone 0 to reach its first point")
+    router.kill()
+    router.wait(timeout=30)
+    time.sleep(1.0)  # a real outage, longer than the lease: the clients lose their link
+    procs.router("router-2", port)
+    for i, proc in enumerate(drones):
+        try:
+            assert proc.wait(timeout=300) == 0, procs.output(f"drone-{i}")
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"drone {i} still running 300 s after the router restart")
+    for i in range(5):
+        decided = [
+            r for r in read_log(procs.workdir / f"drone-{i}.jsonl") if r["event"] == "decided"
+        ]
+        assert sorted(r["step"] for r in decided) == [0, 1]
