@@ -75,7 +75,7 @@ def main(argv: Sequence[str] | None = None, outgoing: OutgoingHook | None = None
         _check(args)
         manifest = load_manifest(args.manifest)
         clue = load_clue(args.clue, manifest)
-        return _run(args, manifest, clue, outgoing)
+        return run_drone(args, manifest, clue, outgoing=outgoing)
     except SwarmError as err:
         print(f"swarmd: error: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -102,9 +102,18 @@ def _check(args: argparse.Namespace) -> None:
         raise ConfigError(f"--log {args.log}: directory {args.log.parent} does not exist")
 
 
-def _run(
-    args: argparse.Namespace, manifest: Manifest, clue: Clue, outgoing: OutgoingHook | None
+def run_drone(
+    args: argparse.Namespace,
+    manifest: Manifest,
+    clue: Clue,
+    *,
+    outgoing: OutgoingHook | None = None,
+    extra_subscriptions: Sequence[str] = (),
 ) -> int:
+    """Open the bus, run the daemon until it exits, close everything; the exit code.
+
+    `args` are this parser's; a zombie passes its hook and the coalition's key
+    expression in `extra_subscriptions` (its samples reach `outgoing.observe`)."""
     me = DroneId(clue.drone_id)
     vehicle = make_vehicle(args.vehicle, spec_for(manifest, clue.drone_id, _seed()))
     config = zenoh_config(
@@ -115,14 +124,16 @@ def _run(
         lease_s=args.lease,
         multicast=False if args.no_multicast else None,
     )
-    signals = _catch_signals()
     log = EventLog(args.log, clue.drone_id)
     try:
         subscriptions = [keys.all_messages(manifest.mission_id)]
-        subscriptions.append(keys.all_gnss_emitters(manifest.mission_id))
+        subscriptions += [keys.all_gnss_emitters(manifest.mission_id), *extra_subscriptions]
         bus = ZenohBus.open(
             config, manifest.mission_id, me, subscriptions, open_timeout_s=args.start_wait
         )
+        # Only now: a signal while the session is still opening just ends the process,
+        # which has nothing to close yet (and should not sit out the open timeout).
+        signals = _catch_signals()
         try:
             daemon = Daemon(
                 manifest,
