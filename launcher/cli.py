@@ -19,7 +19,7 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
 
-# name -> (module, one-line help). Modules are imported only when their command runs.
+# name -> (module, one-line help). A module is imported only when its command runs.
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("launcher.demo_cli", "plan and fly a small demo mission with two colluding zombies"),
     "plan": ("launcher.plan_cli", "plan a mission: manifest, secret clues, truth"),
@@ -35,23 +35,23 @@ class CommandModule(Protocol):
     def run(self, args: argparse.Namespace) -> int: ...
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that exits 2 with the message (its default), but never prints a traceback."""
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="swarm", description="geoswarm launcher")
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The `swarm` parser. Only `command`'s module is imported (to add its flags), so
+    one command's import cost or breakage never reaches the others."""
+    parser = argparse.ArgumentParser(prog="swarm", description="geoswarm launcher")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
-        module: CommandModule = importlib.import_module(module_name)
-        command = sub.add_parser(name, help=help_text, description=help_text)
-        module.add_arguments(command)
-        command.set_defaults(handler=module.run)
+        command_parser = sub.add_parser(name, help=help_text, description=help_text)
+        if name == command:
+            module: CommandModule = importlib.import_module(module_name)
+            module.add_arguments(command_parser)
+            command_parser.set_defaults(handler=module.run)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(next((a for a in argv if not a.startswith("-")), None))
     try:
         args = parser.parse_args(argv)
     except SystemExit as exit_:
