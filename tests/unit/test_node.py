@@ -1,0 +1,534 @@
+"""The protocol core's state machine, driven by hand-built events (no simulator).
+
+Five drones in 2-D, fault budget f = 1 and m* = 2, so the threshold is T = 4 and
+f + 1 = 2 matching decisions are enough to adopt. We are drone 0; peers 1-4 are
+played by hand. Every peer message is a real signed envelope from `swarmd.codec`,
+so the equivocation and duplicate checks see the bytes a network would carry.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import replace
+from typing import Any, TypeVar
+
+import numpy as np
+import pytest
+
+from swarmd.codec import Decoder, encode, verify_equivocation
+from swarmd.core import events as ev
+from swarmd.core.messages import (
+    NONCE_BYTES,
+    Abstain,
+    Commit,
+    Decide,
+    DroneId,
+    Evidence,
+    Header,
+    Message,
+    Reveal,
+    Withdraw,
+    commitment_digest,
+    envelope_digest,
+)
+from swarmd.core.node import TRANSITIONS, IllegalTransitionError, Node, Phase
+from swarmd.core.params import ProtocolParams
+from swarmd.crypto import Signer
+
+MISSION = "node-test"
+N = 5
+ME = DroneId(0)
+PEERS = [DroneId(i) for i in range(1, N)]
+SIGNERS = [Signer.from_hex(hashlib.sha256(f"node-{i}".encode()).hexdigest()) for i in range(N)]
+LAUNCH = (0.0, 0.0)
+# Step 0: circle centre (100, 0), radius 50, v = +y, so Q0 = (100, 50).
+# Step 1: circle centre Q0 + (0, 200), radius 60, v = +x, so Q1 = Q0 + (60, 200).
+CENTRES = ((100.0, 0.0), (100.0, 250.0))
+RADII = (50.0, 60.0)
+DIRECTIONS = ((0.0, 1.0), (1.0, 0.0))
+Q = ((100.0, 50.0), (160.0, 250.0))
+FAR = (100.0, 90.0)  # 40 m from Q0: beyond the matching distance 4τ = 4 m
+FAR2 = (140.0, 50.0)
+
+M = TypeVar("M", bound=Message)
+
+
+def point(drone: int, step: int = 0) -> tuple[float, ...]:
+    angle = 2 * math.pi * drone / N + 0.3
+    cx, cy = CENTRES[step]
+    return (cx + RADII[step] * math.cos(angle), cy + RADII[step] * math.sin(angle))
+
+
+def offsets(drone: int) -> tuple[tuple[float, ...], ...]:
+    previous = (LAUNCH, Q[0])
+    return tuple(
+        tuple(p - b for p, b in zip(point(drone, s), previous[s], strict=True)) for s in range(2)
+    )
+
+
+PARAMS = ProtocolParams(
+    mission_id=MISSION,
+    drones=N,
+    dim=2,
+    launch_enu_m=LAUNCH,
+    directions=DIRECTIONS,
+    m_stars=(2, 2),
+    tolerance_m=1.0,
+    error_bound_m=20.0,
+    fault_mode="fixed",
+    fault_budget=1,
+    slack=0,
+    commit_reveal=True,
+)
+
+
+def make_node(**overrides: Any) -> Node:
+    node = Node(replace(PARAMS, **overrides), ME, offsets(ME), np.random.default_rng(1))
+    node.start(0.0)
+    return node
+
+
+# ---- peer messages, signed for real ----------------------------------------------------------
+
+
+def hdr(sender: int, step: int = 0, attempt: int = 0) -> Header:
+    return Header(MISSION, step, attempt, DroneId(sender))
+
+
+def nonce(sender: int) -> bytes:
+    return bytes([sender]) * NONCE_BYTES
+
+
+def commit(
+    sender: int, step: int = 0, attempt: int = 0, pos: tuple[float, ...] | None = None
+) -> Commit:
+    h = hdr(sender, step, attempt)
+    return Commit(h, commitment_digest(h, pos or point(sender, step), nonce(sender)))
+
+
+def reveal(
+    sender: int, step: int = 0, attempt: int = 0, pos: tuple[float, ...] | None = None
+) -> Reveal:
+    return Reveal(hdr(sender, step, attempt), pos or point(sender, step), nonce(sender))
+
+
+def decide(
+    sender: int, waypoint: tuple[float, ...] = Q[0], step: int = 0, attempt: int = 0
+) -> Decide:
+    everyone = tuple(DroneId(i) for i in range(N))
+    return Decide(hdr(sender, step, attempt), waypoint, everyone, (), ())
+
+
+def envelope(message: Message) -> bytes:
+    return encode(message, SIGNERS[message.header.sender])
+
+
+def rx(now: float, message: Message, *, relayed: bool = False) -> ev.Received:
+    return ev.Received(now, message, envelope(message), relayed=relayed)
+
+
+def published(actions: list[ev.Action], kind: type[M]) -> list[M]:
+    return [a.message for a in actions if isinstance(a, ev.Publish) and isinstance(a.message, kind)]
+
+
+def of_type(actions: list[ev.Action], kind: type[object]) -> list[object]:
+    return [a for a in actions if isinstance(a, kind)]
+
+
+def phase(node: Node) -> Phase:
+    return node.phase  # a call, so that mypy does not narrow across node.handle(...)
+
+
+def rejected(node: Node, reason: str) -> int:
+    return node.rejections[reason]
+
+
+# ---- driving our own drone -------------------------------------------------------------------
+
+
+def measure(node: Node, now: float, pos: tuple[float, ...] | None = None) -> list[ev.Action]:
+    """Arrive at `now`, take two fixes, and end the measuring window."""
+    out = node.handle(ev.Arrived(now))
+    for k in (1, 2):
+        out += node.handle(ev.Fix(now + 0.3 * k, pos or point(ME, node.step)))
+    return out + node.handle(ev.Tick(now + PARAMS.measure_window_s))
+
+
+def commit_round(node: Node, now: float = 10.0) -> float:
+    """Measure, then take every peer's commitment: the node freezes and enters REVEAL."""
+    measure(node, now)
+    for i, peer in enumerate(PEERS):
+        node.handle(rx(now + 2 + 0.1 * i, commit(peer)))
+    assert phase(node) is Phase.REVEAL
+    return now + 3
+
+
+def run_until_terminal(node: Node, *, limit: int = 200) -> list[ev.Action]:
+    """No peer ever speaks: tick at every deadline, giving fixes whenever it measures."""
+    out: list[ev.Action] = []
+    for _ in range(limit):
+        if node.phase in (Phase.DONE, Phase.ABORTED):
+            return out
+        if node.phase is Phase.FLY:
+            out += measure(node, node.phase_since + 1.0)
+            continue
+        if node.phase is Phase.MEASURE and not node.fixes:
+            out += node.handle(ev.Fix(node.phase_since + 0.1, point(ME)))
+        deadline = node.next_deadline()
+        assert deadline is not None
+        out += node.handle(ev.Tick(deadline))
+    raise AssertionError(f"still in {node.phase} after {limit} deadlines")
+
+
+# ---- phases and transitions ------------------------------------------------------------------
+
+
+def test_start_flies_to_the_first_clue() -> None:
+    node = Node(PARAMS, ME, offsets(ME), np.random.default_rng(1))
+    actions = node.start(0.0)
+    assert actions == [ev.FlyTo(point(ME), 0)]
+    assert phase(node) is Phase.FLY and node.step == 0
+
+
+def test_a_clean_step_walks_every_phase_in_order() -> None:
+    node = make_node()
+    seen = [node.phase]
+    actions = node.handle(ev.Arrived(1.0))
+    seen.append(node.phase)
+    node.handle(ev.Fix(1.5, point(ME)))
+    actions = node.handle(ev.Tick(2.0))
+    seen.append(node.phase)
+    (own_commit,) = published(actions, Commit)
+    for peer in PEERS:
+        node.handle(rx(3.0, commit(peer)))
+    seen.append(node.phase)  # every live member committed: frozen at once
+    (own_reveal,) = published(node.handle(ev.Tick(3.0 + PARAMS.reveal_delay_s)), Reveal)
+    assert commitment_digest(own_reveal.header, own_reveal.pos_enu_m, own_reveal.nonce) == (
+        own_commit.digest
+    )
+    actions = []
+    for peer in PEERS:
+        actions += node.handle(rx(4.0, reveal(peer)))
+    seen.append(node.phase)
+    (own_decision,) = published(actions, Decide)
+    assert np.allclose(own_decision.waypoint_enu_m, Q[0], atol=1e-6)
+    assert set(own_decision.inliers) == set(range(N)) and own_decision.outliers == ()
+    # The barrier: our decision plus T - 1 = 3 matching peer decisions.
+    for peer in PEERS[:2]:
+        assert not of_type(node.handle(rx(5.0, decide(peer))), ev.Decided)
+    actions = node.handle(rx(5.1, decide(PEERS[2])))
+    seen.append(node.phase)
+    (decided,) = of_type(actions, ev.Decided)
+    assert isinstance(decided, ev.Decided) and not decided.adopted and decided.threshold == 4
+    assert seen == [
+        Phase.FLY,
+        Phase.MEASURE,
+        Phase.COMMIT,
+        Phase.REVEAL,
+        Phase.DECIDE,
+        Phase.FLY,
+    ]
+    assert node.step == 1
+    target = tuple(q + o for q, o in zip(decided.waypoint_enu_m, offsets(ME)[1], strict=True))
+    assert of_type(actions, ev.FlyTo) == [ev.FlyTo(target, 1)]
+
+
+def test_the_last_step_finishes_and_then_ignores_everything() -> None:
+    node = make_node(directions=DIRECTIONS[:1], m_stars=(2,))
+    actions = node.handle(rx(1.0, decide(1))) + node.handle(rx(1.1, decide(2)))
+    assert phase(node) is Phase.DONE
+    assert of_type(actions, ev.Finished) and of_type(actions, ev.FlyTo) == [ev.FlyTo(Q[0], 1)]
+    assert node.handle(rx(2.0, commit(3))) == []
+    assert node.handle(ev.Tick(1e6)) == []
+    assert node.next_deadline() is None
+
+
+def test_terminal_phases_have_no_exits_and_the_guard_raises() -> None:
+    assert TRANSITIONS[Phase.DONE] == frozenset() and TRANSITIONS[Phase.ABORTED] == frozenset()
+    assert all(
+        Phase.ABORTED in TRANSITIONS[p] for p in Phase if p not in (Phase.DONE, Phase.ABORTED)
+    )
+    node = make_node()
+    with pytest.raises(IllegalTransitionError, match="fly -> decide"):
+        node._go(Phase.DECIDE, 1.0)  # the guard itself: FLY may not jump to DECIDE
+    node.phase = Phase.DONE
+    with pytest.raises(IllegalTransitionError):
+        node._go(Phase.FLY, 1.0)
+
+
+# ---- commit-reveal -----------------------------------------------------------------------------
+
+
+def test_the_commit_set_freezes_at_the_first_reveal() -> None:
+    node = make_node()
+    measure(node, 1.0)
+    node.handle(rx(2.0, commit(1)))
+    node.handle(rx(2.1, commit(2)))
+    assert phase(node) is Phase.COMMIT  # drones 3 and 4 have not committed yet
+    node.handle(rx(2.5, reveal(1)))
+    assert phase(node) is Phase.REVEAL and node.round.frozen_at == 2.5
+    assert DroneId(1) in node.round.reveals
+    node.handle(rx(2.6, commit(3)))
+    assert rejected(node, "late_commit") == 1
+    assert DroneId(3) not in node.round.commits
+
+
+def test_an_early_reveal_is_held_until_its_commitment_arrives() -> None:
+    node = make_node()
+    measure(node, 1.0)
+    node.handle(rx(2.0, reveal(2)))  # overtook its own commitment on the network
+    assert phase(node) is Phase.COMMIT and not node.round.frozen
+    assert DroneId(2) not in node.round.reveals
+    node.handle(rx(2.2, commit(2)))
+    assert node.round.frozen_at == 2.2 and phase(node) is Phase.REVEAL
+    assert node.round.reveals[DroneId(2)][0] == point(2)
+    assert sum(node.rejections.values()) == 0
+
+
+def test_a_reveal_that_breaks_its_commitment_is_rejected_and_struck() -> None:
+    node = make_node()
+    measure(node, 1.0)
+    node.handle(rx(2.0, commit(1)))
+    node.handle(rx(2.1, reveal(1, pos=FAR)))
+    assert rejected(node, "reveal_mismatch") == 1 and node.strikes[DroneId(1)] == 1
+    assert DroneId(1) not in node.round.reveals
+
+
+def test_strikes_up_to_the_limit_exclude() -> None:
+    node = make_node(strike_limit=1)
+    measure(node, 1.0)
+    node.handle(rx(2.0, commit(1)))
+    actions = node.handle(rx(2.1, reveal(1, pos=FAR)))
+    assert ev.Excluded(DroneId(1), "strikes") in actions
+    node.handle(rx(2.2, commit(1, attempt=0, pos=FAR)))
+    assert rejected(node, "excluded_sender") == 1
+
+
+def test_a_reveal_with_no_commitment_after_the_freeze_is_rejected() -> None:
+    node = make_node()
+    measure(node, 1.0)
+    node.handle(rx(2.0, commit(1)))
+    node.handle(rx(2.1, reveal(1)))  # freezes: drone 2 never committed
+    node.handle(rx(2.2, reveal(2)))
+    assert rejected(node, "uncommitted_reveal") == 1
+    assert DroneId(2) not in node.round.reveals
+
+
+def test_plain_broadcast_reveals_at_once_and_refuses_late_reveals() -> None:
+    node = make_node(commit_reveal=False)
+    actions = measure(node, 1.0)
+    (own,) = published(actions, Reveal)
+    assert own.nonce == b"" and not published(actions, Commit)
+    assert phase(node) is Phase.REVEAL
+    plain = Reveal(hdr(1), point(1), b"")
+    node.handle(rx(2.0, plain))
+    assert DroneId(1) in node.round.reveals
+    node.handle(ev.Tick(2.0 + PARAMS.commit_timeout_s))  # the window closes: solve
+    assert phase(node) is Phase.DECIDE
+    node.handle(rx(33.0, Reveal(hdr(2), point(2), b"")))
+    assert DroneId(2) not in node.round.reveals and rejected(node, "late_reveal") == 1
+
+
+# ---- no fix, no decision -----------------------------------------------------------------------
+
+
+def test_no_fix_withdraws_and_listens() -> None:
+    node = make_node()
+    node.handle(ev.Arrived(1.0))
+    actions = node.handle(ev.Tick(1.0 + PARAMS.measure_window_s))
+    (withdraw,) = published(actions, Withdraw)
+    assert withdraw.reason == "no_fix" and withdraw.header == hdr(ME)
+    assert ev.Withdrew(0, 0, "no_fix") in actions
+    assert phase(node) is Phase.COMMIT and not node.round.reporting
+    assert ME in node.round.withdrawn and not published(actions, Commit)
+
+
+def test_too_slow_a_flight_withdraws_as_unreachable() -> None:
+    node = make_node()
+    actions = node.handle(ev.Tick(PARAMS.fly_timeout_s))
+    assert [w.reason for w in published(actions, Withdraw)] == ["unreachable"]
+
+
+def test_no_decision_holds_retries_then_aborts_after_max_retries() -> None:
+    node = make_node()
+    actions = run_until_terminal(node)
+    abstained = [a for a in actions if isinstance(a, ev.Abstained)]
+    assert [(a.step, a.attempt, a.reason) for a in abstained] == [
+        (0, attempt, "not_enough_reports") for attempt in range(PARAMS.max_retries + 1)
+    ]
+    assert [a.header.attempt for a in published(actions, Abstain)] == [0, 1, 2]
+    assert [a.header.attempt for a in published(actions, Commit)] == [0, 1, 2]
+    assert phase(node) is Phase.ABORTED
+    assert of_type(actions, ev.Aborted) == [ev.Aborted(0, "no decision after 3 attempts")]
+    assert actions[-1] == ev.FlyTo(LAUNCH, -1)
+    assert not of_type(actions, ev.Decided)
+
+
+# ---- decisions ---------------------------------------------------------------------------------
+
+
+def test_f_plus_one_matching_decisions_are_adopted() -> None:
+    node = make_node()
+    assert not node.handle(rx(1.0, decide(1)))  # one decision may be a liar's
+    nearby = (Q[0][0] + 1.0, Q[0][1])
+    actions = node.handle(rx(1.1, decide(2, nearby)))
+    (decided,) = of_type(actions, ev.Decided)
+    assert isinstance(decided, ev.Decided) and decided.adopted and decided.step == 0
+    assert decided.waypoint_enu_m == pytest.approx((Q[0][0] + 0.5, Q[0][1]))  # the median
+    assert decided.reports == () and decided.threshold == 0
+    assert node.step == 1 and phase(node) is Phase.FLY
+
+
+def test_rival_decisions_are_not_adopted() -> None:
+    node = make_node()
+    node.handle(rx(1.0, decide(1)))
+    assert not of_type(node.handle(rx(1.1, decide(2, FAR))), ev.Decided)
+    assert node.step == 0
+
+
+def test_decisions_from_an_excluded_drone_do_not_count() -> None:
+    node = make_node()
+    node.handle(rx(1.0, commit(1)))
+    node.handle(rx(1.1, commit(1, pos=FAR)))  # equivocation: drone 1 is out
+    node.handle(rx(1.2, decide(2)))
+    assert node.handle(rx(1.3, decide(1))) == []
+    assert rejected(node, "excluded_sender") == 1 and node.step == 0
+
+
+# ---- evidence ----------------------------------------------------------------------------------
+
+
+def test_two_different_envelopes_for_one_slot_prove_equivocation() -> None:
+    node = make_node()
+    measure(node, 1.0)
+    first, second = commit(3), commit(3, pos=FAR)
+    node.handle(rx(2.0, first))
+    actions = node.handle(rx(2.1, second))
+    (proof,) = published(actions, Evidence)
+    assert proof.accused == DroneId(3) and proof.envelopes == (envelope(first), envelope(second))
+    assert ev.Excluded(DroneId(3), "equivocation") in actions
+    decoder = Decoder(MISSION, 2, [s.public_hex for s in SIGNERS], commit_reveal=True)
+    assert verify_equivocation(proof, decoder)
+    assert node.round.commits[DroneId(3)] == first.digest  # the second never got in
+    node.handle(rx(2.2, reveal(3)))
+    assert rejected(node, "excluded_sender") == 1
+
+
+def test_a_relayed_copy_that_differs_proves_equivocation_too() -> None:
+    node = make_node()
+    node.handle(rx(1.0, commit(2)))
+    actions = node.handle(rx(1.5, commit(2, pos=FAR), relayed=True))
+    assert ev.Excluded(DroneId(2), "equivocation") in actions
+    assert len(published(actions, Evidence)) == 1
+
+
+def test_the_same_envelope_twice_is_a_duplicate_not_equivocation() -> None:
+    node = make_node()
+    measure(node, 1.0)
+    message = commit(3)
+    node.handle(rx(2.0, message))
+    actions = node.handle(rx(2.1, message))
+    assert actions == [] and rejected(node, "duplicate") == 1
+    assert not node.excluded
+
+
+def test_a_relayed_copy_first_still_lets_the_direct_delivery_in() -> None:
+    node = make_node()
+    measure(node, 1.0)
+    node.handle(rx(2.0, commit(3), relayed=True))
+    assert DroneId(3) not in node.round.commits  # relayed copies are evidence, not input
+    node.handle(rx(2.1, commit(3)))
+    assert DroneId(3) in node.round.commits and rejected(node, "duplicate") == 0
+
+
+def test_a_decision_that_saw_another_reveal_makes_us_relay_ours_once() -> None:
+    node = make_node()
+    at = commit_round(node)
+    ours = reveal(2)
+    node.handle(rx(at, ours))
+    ours_digest = envelope_digest(envelope(ours))
+    theirs = envelope_digest(envelope(reveal(2, pos=FAR)))
+    # Three rival waypoints, so that nothing is adopted and every decision is checked.
+    agreeing = replace(decide(3, FAR2), seen=((DroneId(2), ours_digest),))
+    assert not published(node.handle(rx(at + 0.1, agreeing)), Evidence)
+    conflicting = replace(decide(1, Q[0]), seen=((DroneId(2), theirs),))
+    (notice,) = published(node.handle(rx(at + 0.2, conflicting)), Evidence)
+    assert notice.accused == DroneId(2) and notice.envelopes == (envelope(ours),)
+    again = replace(decide(4, FAR), seen=((DroneId(2), theirs),))
+    assert not published(node.handle(rx(at + 0.3, again)), Evidence)
+    assert not node.excluded and node.step == 0  # a notice is not a proof
+
+
+# ---- steps and attempts ------------------------------------------------------------------------
+
+
+def test_stale_and_future_steps_are_rejected_and_the_next_step_is_held() -> None:
+    node = make_node()
+    node.handle(rx(1.0, commit(3, step=2, pos=FAR)))
+    assert rejected(node, "future_step") == 1
+    node.handle(rx(1.1, commit(4, step=1)))  # one step ahead: held, not rejected
+    assert node.pending and not rejected(node, "stale_step")
+    node.handle(rx(1.2, decide(1)))
+    node.handle(rx(1.3, decide(2)))  # adopt: on to step 1, where the held commit lands
+    assert node.step == 1 and DroneId(4) in node.round.commits
+    node.handle(rx(2.0, commit(3, step=0)))
+    assert rejected(node, "stale_step") == 1
+
+
+def test_older_attempts_are_stale_but_their_decisions_still_count() -> None:
+    node = make_node()
+    run_until_hold(node)
+    node.handle(ev.Tick(node.phase_since + PARAMS.retry_hold_s))
+    assert node.attempt == 1
+    node.handle(rx(100.0, commit(3, attempt=0)))
+    assert rejected(node, "stale_step") == 1
+    node.handle(rx(100.1, decide(1, attempt=0)))
+    actions = node.handle(rx(100.2, decide(2, attempt=0)))
+    assert of_type(actions, ev.Decided)
+
+
+def test_a_later_attempt_is_held_until_we_retry() -> None:
+    node = make_node()
+    node.handle(rx(1.0, commit(3, attempt=1)))
+    assert node.pending and DroneId(3) not in node.round.commits
+    run_until_hold(node)
+    node.handle(ev.Tick(node.phase_since + PARAMS.retry_hold_s))
+    assert node.attempt == 1 and DroneId(3) in node.round.commits
+
+
+def run_until_hold(node: Node) -> None:
+    for _ in range(20):
+        if node.phase is Phase.HOLD:
+            return
+        if node.phase is Phase.FLY:
+            measure(node, 1.0)
+            continue
+        deadline = node.next_deadline()
+        assert deadline is not None
+        node.handle(ev.Tick(deadline))
+    raise AssertionError(f"never held; in {node.phase}")
+
+
+# ---- rejections --------------------------------------------------------------------------------
+
+
+def test_codec_rejections_and_our_own_loopback_are_counted_apart() -> None:
+    node = make_node()
+    node.handle(ev.Rejected(1.0, "bad_signature"))
+    node.handle(ev.Rejected(1.1, "bad_signature"))
+    node.handle(ev.Rejected(1.2, "oversized"))
+    node.handle(rx(1.3, commit(ME)))  # our own publication coming back: ignored silently
+    assert dict(node.rejections) == {"bad_signature": 2, "oversized": 1}
+    assert ME not in node.round.commits
+
+
+def test_no_honest_input_is_ever_rejected_in_a_clean_step() -> None:
+    node = make_node()
+    at = commit_round(node)
+    for peer in PEERS:
+        node.handle(rx(at, reveal(peer)))
+    for peer in PEERS[:3]:  # with ours, T = 4 matching decisions: on to step 1
+        node.handle(rx(at + 1, decide(peer)))
+    assert node.step == 1 and sum(node.rejections.values()) == 0
+    assert not node.excluded and not node.strikes
