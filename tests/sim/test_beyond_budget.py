@@ -1,0 +1,97 @@
+"""Beyond the budget: with budget < f ≤ ⌊(n − d − 1)/2⌋, the swarm aborts or holds, but
+never follows a fake.
+
+The regime is bounded above by the paper's bound on purpose. With n ≤ 2f + d no
+algorithm can tell the fake sphere from the true one (the paper's Theorem 1, part 1),
+and with f ≥ n/2 the liars simply are the majority; what happens there is measured in
+`benchmarks/sim.py`, not asserted.
+
+What keeps this regime safe is not a theorem. A fake needs T = f_s + m* + 1 supporters
+and at most f_s outliers (the solver's `max_outliers`), with f_s the planned budget. The
+certificate alone proves it only while f + f_s < n − m* (the outliers of a fake that
+catches m* honest reports then exceed f_s): at most one liar over the budget, and none
+when n − m* − 1 − slack is even. Beyond that it rests on the certificate's margin (m* is
+counted in a band of τ + 2σ around the fake, a real catch in τ), which these tests
+measure for the strategies we have.
+
+They also rest on every liar's Decide being its honest core's. A coalition of f_s + 1
+that forges matching decisions makes honest drones adopt its fake (`test_forged_...`,
+a strict xfail that documents the hole until adoption needs more than f_s + 1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from adversary import behaviours
+from adversary.behaviours import LieView, Output, Send, Tangent
+from launcher.plan import PlannedMission
+from launcher.sim import SimConfig
+from swarmd.core.messages import Decide, Message
+from tests.sim.conftest import Flight, beyond_budget, fly, mission, paper_bound, scenarios
+
+SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
+
+
+def assert_holds_or_aborts_never_follows(flight: Flight) -> None:
+    assert flight.wrong() == [], flight.describe()
+    assert flight.summary["outcome"] in ("success", "aborted"), flight.describe()
+    logs = flight.outcome.logs
+    for drone in flight.honest:  # every honest drone ends: finished, or back to launch
+        assert logs[drone].finished or logs[drone].aborted is not None, flight.describe()
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=SLOW)
+@given(scenarios(beyond_budget))
+def test_over_the_budget_the_swarm_never_follows_a_fake(
+    scenario: tuple[PlannedMission, SimConfig],
+) -> None:
+    assert_holds_or_aborts_never_follows(fly(*scenario))
+
+
+@pytest.mark.parametrize("commit_reveal", [True, False], ids=["commit-reveal", "plain"])
+@pytest.mark.parametrize("strategy", ["collude", "tangent"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_aimed_fakes_one_over_the_budget_and_at_the_paper_bound(
+    dim: int, strategy: str, commit_reveal: bool
+) -> None:
+    planned = mission(21, dim, 2.0, 0, commit_reveal)
+    budget = planned.manifest.fault_budget
+    for zombies in sorted({budget + 1, paper_bound(21, dim)}):
+        flight = fly(planned, SimConfig(zombies=zombies, strategy=strategy, seed=5))
+        assert_holds_or_aborts_never_follows(flight)
+
+
+# ---- the known hole: forged decisions -------------------------------------------------------
+
+
+class ForgedDecisions(Tangent):
+    """Tangent positions, and every Decide moved 3E along +x: all liars agree on it."""
+
+    name = "forged-decisions"
+
+    def lie(self, message: Message, view: LieView) -> list[Output]:
+        if not isinstance(message, Decide):
+            return super().lie(message, view)
+        fake = np.add(message.waypoint_enu_m, 0.0)
+        fake[0] += 3.0 * self.params.error_bound_m
+        return [Send(dataclasses.replace(message, waypoint_enu_m=tuple(map(float, fake))))]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="f_s + 1 forged matching Decides are adopted (Node._try_adopt needs only f_s + 1)",
+)
+def test_forged_decisions_one_over_the_budget_are_not_followed(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setitem(behaviours.BEHAVIOURS, ForgedDecisions.name, ForgedDecisions)
+    planned = mission(21, 2, 2.0, 0)
+    config = SimConfig(
+        zombies=planned.manifest.fault_budget + 1, strategy=ForgedDecisions.name, seed=2
+    )
+    assert_holds_or_aborts_never_follows(fly(planned, config))

@@ -1,0 +1,98 @@
+"""Equivocation: every equivocator is excluded with a proof, and no honest drone ever is.
+
+An equivocator sends half its peers its true point and the other half a shifted one,
+each with a matching commitment, so neither half alone sees anything wrong. Decisions
+list digests of the reveals they used (`Decide.seen`); a peer holding another copy
+relays it, and whoever then holds both proves the equivocation to everyone.
+
+Checked on the bus and in every drone's log: each equivocator is in every honest
+drone's exclusions with reason "equivocation", and some published Evidence holding two
+of its envelopes verifies as a proof (`swarmd.codec.verify_equivocation`). The other
+half, that nobody honest is excluded by an equivocation rule, is checked in runs of
+every strategy, inside and over the budget.
+
+The liars start lying before the final step. A drone that has finished the mission
+handles no more events, so an equivocation in the final step is excluded only by the
+drones still deciding it; one that already flew to the last waypoint never hears of it
+(harmless: it has nothing left to decide).
+"""
+
+from __future__ import annotations
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from launcher.plan import PlannedMission
+from launcher.sim import SimConfig
+from swarmd import codec
+from swarmd.core.messages import DroneId, Evidence
+from swarmd.errors import PeerMisbehaved
+from swarmd.mission import Manifest
+from tests.sim.conftest import WAYPOINTS, Flight, fly, paper_bound, scenarios
+
+SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
+EQUIVOCATE = st.just("equivocate")
+
+
+def at_least_one_within_budget(m: Manifest) -> tuple[int, int]:
+    return 1, m.fault_budget
+
+
+def up_to_the_paper_bound(m: Manifest) -> tuple[int, int]:
+    return 0, paper_bound(m.drones, m.dim)
+
+
+def proven(flight: Flight) -> set[DroneId]:
+    """Drones against which some published Evidence is a valid equivocation proof."""
+    decoder = codec.Decoder.from_manifest(flight.manifest)
+    accused = set()
+    for raw in set(flight.published):
+        try:
+            message = decoder.decode(raw)
+        except PeerMisbehaved:
+            continue
+        if isinstance(message, Evidence) and codec.verify_equivocation(message, decoder):
+            accused.add(message.accused)
+    return accused
+
+
+def assert_no_honest_drone_excluded_for_equivocation(flight: Flight) -> None:
+    honest = set(flight.honest)
+    for drone, log in flight.outcome.logs.items():  # liars' cores included: "by anyone"
+        for _, excluded in log.exclusions:
+            assert not (excluded.drone in honest and excluded.reason == "equivocation"), (
+                f"{drone} excluded honest {excluded.drone}: {flight.describe()}"
+            )
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=SLOW)
+@given(
+    scenarios(
+        at_least_one_within_budget,
+        strategies=EQUIVOCATE,
+        loss=st.sampled_from((0.0, 0.05, 0.1)),
+        from_step=st.integers(0, WAYPOINTS - 2),  # see the note on the final step
+    )
+)
+def test_every_equivocator_is_excluded_with_a_proof(
+    scenario: tuple[PlannedMission, SimConfig],
+) -> None:
+    flight = fly(*scenario, tap=True)
+    liars = flight.outcome.liars
+    assert liars and liars <= proven(flight), flight.describe()
+    for drone in flight.honest:
+        exclusions = flight.exclusions(drone)
+        assert {d: exclusions.get(d) for d in liars} == dict.fromkeys(liars, "equivocation"), (
+            f"drone {drone}: {exclusions}; {flight.describe()}"
+        )
+    assert_no_honest_drone_excluded_for_equivocation(flight)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=SLOW)
+@given(scenarios(up_to_the_paper_bound, loss=st.sampled_from((0.0, 0.1))))
+def test_no_honest_drone_is_ever_excluded_for_equivocation(
+    scenario: tuple[PlannedMission, SimConfig],
+) -> None:
+    flight = fly(*scenario, tap=True)
+    assert_no_honest_drone_excluded_for_equivocation(flight)
+    assert not proven(flight) - flight.outcome.liars, flight.describe()

@@ -1,0 +1,83 @@
+"""Safety: with f within the certified budget, no honest drone ever decides a waypoint
+further than the manifest's error bound E from the truth.
+
+This is checked on every decision of every honest drone (solved or adopted), over n,
+d, σ, f ≤ budget, every lying strategy, the step the liars start from, message loss,
+and commit-reveal on or off. It holds under the certificate's noise assumption (an
+honest report within 2σ of its point; the simulator's noise is unclipped Gaussian, so
+a run outside it is possible in principle, though its catch would still have to
+exceed m*). Loss does not weaken it: fewer reports can only lower a fake's catch.
+
+The control at the end drops the certificate and the solver's ambiguity check (test-only,
+through the harness) and shows the same liars then do get honest drones to follow a
+fake: the assertions here can fail. (Each rule alone is not enough to break: at the
+certified budget the honest majority outvotes these attacks even in a solver with no
+threshold rules, and without the certificate the ambiguity check mostly abstains; it
+missed a fake in 1 of 4 3-D plain-broadcast missions measured.)
+"""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from launcher.plan import PlannedMission
+from launcher.sim import SimConfig
+from tests.sim.conftest import (
+    STRATEGIES,
+    Flight,
+    Weakening,
+    fly,
+    mission,
+    scenarios,
+    uncertified,
+    within_budget,
+)
+
+SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
+LOSSES = st.sampled_from((0.0, 0.05, 0.2))
+
+
+def assert_safe(flight: Flight) -> None:
+    assert flight.wrong() == [], flight.describe()
+    assert flight.summary["wrong_decisions"] == 0, flight.describe()
+    assert all(step["wrong_decisions"] == 0 for step in flight.summary["steps"])
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=SLOW)
+@given(scenarios(within_budget, loss=LOSSES))
+def test_no_honest_drone_follows_a_fake_within_the_budget(
+    scenario: tuple[PlannedMission, SimConfig],
+) -> None:
+    assert_safe(fly(*scenario))
+
+
+@pytest.mark.parametrize("commit_reveal", [True, False], ids=["commit-reveal", "plain"])
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_every_strategy_at_the_full_budget_n21_d3(strategy: str, commit_reveal: bool) -> None:
+    """The headline swarm with every liar the budget allows, from the first step."""
+    planned = mission(21, 3, 2.0, 0, commit_reveal)
+    budget = planned.manifest.fault_budget
+    flight = fly(planned, SimConfig(zombies=budget, strategy=strategy, seed=11))
+    assert_safe(flight)
+    if strategy in ("collude", "tangent"):
+        assert flight.outcome.aimed_lies > 0  # the attack really was aimed at a fake
+
+
+# ---- control: without the certificate and the ambiguity check the same liars win -------------
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_control_uncertified_and_without_the_ambiguity_check_the_liars_win(dim: int) -> None:
+    """The same mission published without its certificate (m* = d, so the budget is the
+    paper's bound and T = f + d + 1) and a solver without its ambiguity check: rushing
+    colluders within that budget then get honest drones to decide far waypoints, and
+    the assertion the tests above make catches it."""
+    planned = uncertified(mission(21, dim, 2.0, 0, commit_reveal=False))
+    zombies = planned.manifest.fault_budget
+    weak = Weakening(ambiguity_check=False)
+    flight = fly(planned, SimConfig(zombies=zombies, strategy="collude", seed=0), weakening=weak)
+    assert flight.wrong(), flight.describe()
+    with pytest.raises(AssertionError):
+        assert_safe(flight)
