@@ -16,11 +16,9 @@ from __future__ import annotations
 import argparse
 import math
 import secrets
-import signal
 import sys
 import traceback
 from collections.abc import Sequence
-from types import FrameType
 
 import numpy as np
 
@@ -28,13 +26,10 @@ from adversary.behaviours import BEHAVIOURS, Coalition
 from adversary.zombie import ZombieHook
 from swarmd import cli as swarmd_cli
 from swarmd.core.messages import DroneId
-from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig
+from swarmd.daemon import EXIT_CRASHED
 from swarmd.errors import ConfigError, SwarmError
 from swarmd.mission import Clue, Manifest, load_clue, load_manifest, protocol_params
-from swarmd.replay import EventLog
-from swarmd.transport import keys
-from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
-from swarmd.vehicle.base import VEHICLES, make_vehicle, spec_for
+from swarmd.vehicle.base import VEHICLES
 
 EXIT_USAGE = 2
 
@@ -96,53 +91,16 @@ def build_hook(manifest: Manifest, clue: Clue, own: argparse.Namespace) -> Zombi
 
 
 def run_zombie(args: argparse.Namespace, manifest: Manifest, clue: Clue, hook: ZombieHook) -> int:
-    """`swarmd`'s run, plus the coalition channel on the bus. The daemon is the real one."""
-    me = DroneId(clue.drone_id)
-    vehicle = make_vehicle(args.vehicle, spec_for(manifest, clue.drone_id, secrets.randbits(63)))
-    config = zenoh_config(
-        args.mode,
-        connect=args.zenoh_connect,
-        listen=args.zenoh_listen,
-        config_file=args.zenoh_config,
-        lease_s=args.lease,
-        multicast=False if args.no_multicast else None,
-    )
-    signals = _catch_signals()
-    log = EventLog(args.log, clue.drone_id)
-    subscriptions = [
-        keys.all_messages(manifest.mission_id),
-        keys.all_gnss_emitters(manifest.mission_id),
-        hook.subscription,
-    ]
+    """`swarmd`'s own run (the real daemon), with the hook and the coalition channel."""
     try:
-        bus = ZenohBus.open(
-            config, manifest.mission_id, me, subscriptions, open_timeout_s=args.start_wait
+        return swarmd_cli.run_drone(
+            args, manifest, clue, outgoing=hook, extra_subscriptions=[hook.subscription]
         )
-        try:
-            daemon_config = DaemonConfig(time_scale=args.time_scale, start_wait_s=args.start_wait)
-            daemon = Daemon(manifest, clue, bus, vehicle, log, config=daemon_config, outgoing=hook)
-            return daemon.run(lambda: signals[0] if signals else None).code
-        finally:
-            bus.close()
     except SwarmError:
         raise
     except Exception:
         traceback.print_exc()  # our own bug: loud, with the daemon's crash code
         return EXIT_CRASHED
-    finally:
-        log.close()
-
-
-def _catch_signals() -> list[int]:
-    """SIGINT and SIGTERM only append to the list; the daemon's loop sees it and exits."""
-    caught: list[int] = []
-
-    def on_signal(signo: int, frame: FrameType | None) -> None:
-        caught.append(signo)  # no lock, no I/O: safe whatever the main thread was doing
-
-    for signo in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signo, on_signal)
-    return caught
 
 
 def _check(args: argparse.Namespace) -> None:

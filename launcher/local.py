@@ -29,6 +29,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -41,6 +42,9 @@ READY_POLL_S = 0.05
 ROUTER_READY_S = 15.0
 ROUTER_BANNER = "router listening on"
 PEER_SEEDS = 2  # peers each drone connects to; gossip finds the others
+# The router is every drone's only link: on a loaded machine it must not starve
+# behind its own clients, or their messages back up and Zenoh drops them.
+DRONE_NICE = 5
 _PR_SET_PDEATHSIG = 1
 
 
@@ -83,10 +87,20 @@ class Child:
         return stat.rsplit(")", 1)[-1].split()[0] in ("T", "t")
 
 
-def _die_with_parent() -> None:
-    # Runs in the child between fork and exec: only a raw prctl, nothing that locks.
-    with contextlib.suppress(Exception):
-        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+# Loaded here, in the parent: the child may only make raw system calls before exec.
+_LIBC = ctypes.CDLL(None) if sys.platform == "linux" else None
+
+
+def _child_setup(nice: int) -> Callable[[], None]:
+    """What a child runs between fork and exec: die with the launcher, lower its priority."""
+
+    def setup() -> None:
+        if _LIBC is not None:
+            _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        if nice:
+            os.nice(nice)
+
+    return setup
 
 
 @dataclass
@@ -97,9 +111,16 @@ class Supervisor:
     children: list[Child] = field(default_factory=list)
 
     def spawn(
-        self, name: str, role: str, argv: list[str], out_path: Path, drone: DroneId | None = None
+        self,
+        name: str,
+        role: str,
+        argv: list[str],
+        out_path: Path,
+        drone: DroneId | None = None,
+        *,
+        nice: int = 0,
     ) -> Child:
-        """Start `argv` in a new session, stdout and stderr to `out_path`."""
+        """Start `argv` in a new session, stdout and stderr to `out_path`, `nice` lower."""
         with out_path.open("ab") as out:
             popen = subprocess.Popen(
                 argv,
@@ -107,7 +128,7 @@ class Supervisor:
                 stdout=out,
                 stderr=subprocess.STDOUT,
                 start_new_session=True,
-                preexec_fn=_die_with_parent if sys.platform == "linux" else None,  # noqa: PLW1509
+                preexec_fn=_child_setup(nice),  # noqa: PLW1509 - the launcher has one thread
             )
         child = Child(name, role, drone, argv, popen, out_path, time.monotonic())
         self.children.append(child)
@@ -192,6 +213,8 @@ class SwarmSpec:
     start_wait_s: float = 60.0
     lease_s: float = 1.0
     seed: int = 0
+    drone_nice: int = DRONE_NICE
+    zenoh_config: Path | None = None
     python: str = sys.executable
 
 
@@ -233,6 +256,8 @@ class Swarm:
         assert self.router_port is not None
         argv = [self.spec.python, "-m", "launcher.cli", "router", "--no-multicast"]
         argv += ["--listen", endpoint(self.router_port), "--lease", str(self.spec.lease_s)]
+        if self.spec.zenoh_config is not None:
+            argv += ["--zenoh-config", str(self.spec.zenoh_config)]
         out = self.spec.log_dir / "router.out"
         child = self.supervisor.spawn("router", "router", argv, out)
         _wait_for_banner(child, out.stat().st_size if out.exists() else 0)
@@ -259,8 +284,11 @@ class Swarm:
             "--no-multicast",
             *self._transport_flags(drone),
         ]  # fmt: skip
+        if s.zenoh_config is not None:
+            argv += ["--zenoh-config", str(s.zenoh_config)]
         out = s.log_dir / f"drone-{int(drone)}.out"
-        return self.supervisor.spawn(f"drone-{int(drone)}", role, argv, out, drone)
+        name = f"drone-{int(drone)}"
+        return self.supervisor.spawn(name, role, argv, out, drone, nice=s.drone_nice)
 
     def _transport_flags(self, drone: DroneId) -> list[str]:
         if self.spec.topology == "router":

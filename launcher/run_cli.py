@@ -46,6 +46,7 @@ from swarmd.mission import Manifest, Truth, load_manifest, load_truth
 
 POLL_S = 0.2
 DEADLINE_MARGIN_S = 30.0
+STALE_RESULTS = ("summary.json", "processes.json", "mission.png")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -63,6 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--lease", type=float, default=1.0, help="zenoh link lease, wall s")
     parser.add_argument("--timeout", type=float, help="wall s before the run is stopped")
+    parser.add_argument(
+        "--zenoh-config", type=Path, help="zenoh JSON5 config for every process (TLS, auth...)"
+    )
     parser.add_argument("--json", action="store_true", help="print summary.json instead of a table")
 
 
@@ -100,6 +104,8 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
             raise ConfigError(f"{flag} must be a positive number, got {value}")
     if args.timeout is not None and not args.timeout > 0:
         raise ConfigError(f"--timeout must be positive, got {args.timeout}")
+    if args.zenoh_config is not None and not args.zenoh_config.is_file():
+        raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
     picked = np.random.default_rng(args.seed).choice(n, size=args.zombies, replace=False)
     return SwarmSpec(
         manifest_path=args.mission / "manifest.json",
@@ -113,6 +119,7 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         start_wait_s=args.start_wait if args.start_wait is not None else 30.0 + n / 2,
         lease_s=args.lease,
         seed=args.seed,
+        zenoh_config=args.zenoh_config.resolve() if args.zenoh_config else None,
     )
 
 
@@ -285,10 +292,14 @@ def _load(directory: Path) -> tuple[Manifest, Truth]:
 
 
 def _fresh_results(log_dir: Path) -> None:
+    """Remove a previous run's results: logs are appended to, and a stale summary or
+    process list must never be mistaken for this run's."""
     log_dir.mkdir(parents=True, exist_ok=True)
     for old in log_dir.iterdir():
         if old.suffix in (".jsonl", ".out"):
-            old.unlink()  # logs are appended to: a previous run's lines must not mix in
+            old.unlink()
+    for name in STALE_RESULTS:
+        (log_dir.parent / name).unlink(missing_ok=True)
 
 
 def _write_processes(mission: Path, children: list[Child]) -> None:

@@ -1,0 +1,379 @@
+"""Real swarms on this machine: consensus latency against bare Zenoh fan-in, RSS, start-up.
+
+    python benchmarks/swarm.py [--quick] [--sizes 10,25,50,100] [--rounds 20]
+
+For every N (d = 3, K = 5 waypoints, no zombies) it
+  1. plans a mission and flies it with `swarm run` (a router and N `swarmd`
+     processes), at the time scale `TIME_SCALES` gives for N, while an observer
+     session records when each Reveal reaches the router's side. The step-consensus
+     latency is, per step, from the last honest Reveal seen (the last position
+     published) to the last honest `decided` line in the drones' logs;
+  2. measures the bare fan-in on the same machine in the same run: N plain Python
+     processes on the same bus code (`ZenohBus`, client mode, one router) publish one
+     Reveal-sized message each at the same instant, `--rounds` times; the latency is
+     from the last publication to every process holding all N - 1 messages;
+  3. samples every drone process's peak RSS (VmHWM in /proc/<pid>/status) while it
+     runs, and takes the launcher's start-up time from summary.json (invocation until
+     every drone has logged `start`).
+It prints one JSON document. `--quick` flies N = 10 only, with 2 waypoints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import datetime
+import hashlib
+import importlib.metadata
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from launcher import cli
+from launcher.local import Supervisor, endpoint, free_ports
+from swarmd import codec
+from swarmd.codec import Decoder
+from swarmd.core.messages import DroneId, Header, Phase, Reveal
+from swarmd.crypto import Signer
+from swarmd.errors import PeerMisbehaved
+from swarmd.mission import load_manifest
+from swarmd.transport import keys
+from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
+
+# Wall deadlines shrink with the time scale (wall = mission / scale); the scale is
+# picked so that the shortest protocol deadline (reveal and decide, 5 mission s)
+# stays several times above the measured processing time at that N on 2 cores.
+TIME_SCALES = {10: 10.0, 25: 5.0, 50: 4.0, 100: 2.0}
+PAYLOAD = bytes(137)  # the size of a signed 3-D Reveal envelope
+FANIN_PERIOD_S = {10: 0.5, 25: 0.5, 50: 1.0, 100: 2.0}
+RUN_TIMEOUT_S = 900.0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.fanin_worker:
+        return fanin_worker(args)
+    sizes = [10] if args.quick else [int(n) for n in args.sizes.split(",")]
+    waypoints = 2 if args.quick else 5
+    rounds = 5 if args.quick else args.rounds
+    with tempfile.TemporaryDirectory(prefix="geoswarm-bench-") as work:
+        results = [measure(n, waypoints, rounds, Path(work)) for n in sizes]
+    json.dump({"date": _today(), "machine": machine(), "runs": results}, sys.stdout, indent=1)
+    print()
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="N = 10 only, 2 waypoints")
+    parser.add_argument("--sizes", default="10,25,50,100", help="comma-separated N")
+    parser.add_argument("--rounds", type=int, default=20, help="fan-in rounds per N")
+    parser.add_argument("--seed", type=int, default=1)
+    # Internal: one fan-in process (see fanin_worker).
+    parser.add_argument("--fanin-worker", action="store_true", help=argparse.SUPPRESS)
+    for flag in ("--me", "--n", "--router", "--mission", "--period"):
+        parser.add_argument(flag, help=argparse.SUPPRESS)
+    parser.add_argument("--verify", action="store_true", help=argparse.SUPPRESS)
+    return parser
+
+
+def measure(n: int, waypoints: int, rounds: int, work: Path) -> dict[str, Any]:
+    mission = work / f"n{n}"
+    plan = ["plan", "--out", str(mission), "--drones", str(n), "--dim", "3"]
+    plan += ["--waypoints", str(waypoints), "--seed", "1"]
+    with open(os.devnull, "w") as quiet, contextlib.redirect_stdout(quiet):
+        assert cli.main(plan) == 0
+    scale = TIME_SCALES.get(n, 2.0)
+    swarm = fly(mission, scale)
+    period = FANIN_PERIOD_S.get(n, 2.0)
+    figures: dict[str, Any] = {"n": n, "dim": 3, "waypoints": waypoints, "time_scale": scale}
+    figures |= swarm
+    for name, verify in (("fanin_ms", False), ("fanin_verified_ms", True)):
+        fanin = fan_in(n, rounds, period, verify=verify)
+        figures[name] = fanin
+        suffix = "" if not verify else "_verified"
+        if swarm["consensus_ms"]["p50"] and fanin["p50"]:
+            figures[f"ratio{suffix}_p50"] = round(swarm["consensus_ms"]["p50"] / fanin["p50"], 2)
+            figures[f"ratio{suffix}_p95"] = round(swarm["consensus_ms"]["p95"] / fanin["p95"], 2)
+    return figures
+
+
+# ---- the swarm ---------------------------------------------------------------------------------
+
+
+def fly(mission: Path, scale: float) -> dict[str, Any]:
+    """`swarm run` as a subprocess, with an observer on the router and an RSS sampler."""
+    argv = [sys.executable, "-m", "launcher.cli", "run", str(mission), "--json"]
+    argv += ["--time-scale", str(scale)]
+    launcher = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    peaks: dict[int, int] = {}
+    reveals: list[tuple[float, str, bytes]] = []
+    session = None
+    try:
+        deadline = time.monotonic() + RUN_TIMEOUT_S
+        while launcher.poll() is None and time.monotonic() < deadline:
+            procs = _processes(mission)
+            if session is None and procs:
+                session = _observe(mission, procs, reveals)
+            for proc in procs:
+                if proc["role"] != "router":
+                    peaks[proc["pid"]] = max(peaks.get(proc["pid"], 0), _hwm_kib(proc["pid"]))
+            time.sleep(0.5)
+        out, _ = launcher.communicate(timeout=60)
+    finally:
+        if launcher.poll() is None:
+            launcher.terminate()
+            launcher.wait()
+        if session is not None:
+            session.close()  # type: ignore[no-untyped-call]
+    summary = json.loads(out)
+    rss = sorted(v / 1024 for v in peaks.values() if v)
+    return {
+        "success": summary["success"],
+        "outcome": summary["outcome"],
+        "startup_s": round(summary["startup_s"] or 0.0, 2),
+        "wall_s": round(summary["wall_time_s"], 1),
+        "mission_s": round(summary["mission_time_s"], 1),
+        "consensus_ms": _percentiles(consensus_latencies(mission, summary, reveals)),
+        "rss_mib": {"median": _round(statistics.median(rss)), "max": _round(max(rss))}
+        if rss
+        else None,
+    }
+
+
+def _observe(
+    mission: Path, procs: list[dict[str, Any]], out: list[tuple[float, str, bytes]]
+) -> zenoh.Session:
+    router = next(p for p in procs if p["role"] == "router")
+    listen = router["argv"][router["argv"].index("--listen") + 1]
+    manifest = json.loads((mission / "manifest.json").read_text())
+    session = zenoh.open(zenoh_config("client", connect=[listen], multicast=False))
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        # list.append only: the timestamp is what we want; decoding waits until the end.
+        out.append((time.time(), str(sample.key_expr), sample.payload.to_bytes()))
+
+    session.declare_subscriber(keys.all_messages(manifest["mission_id"]), on_sample)
+    return session
+
+
+def consensus_latencies(
+    mission: Path, summary: dict[str, Any], reveals: list[tuple[float, str, bytes]]
+) -> list[float]:
+    """Per step: last honest Reveal seen -> last honest `decided`, in ms."""
+    decoder = codec.Decoder.from_manifest(load_manifest(mission / "manifest.json"))
+    last_reveal: dict[tuple[int, int], float] = {}
+    for t_wall, key, payload in reveals:
+        if f"/{Phase.REVEAL.name.lower()}/" not in key:
+            continue
+        try:
+            message = decoder.decode(payload)
+        except PeerMisbehaved:
+            continue
+        if isinstance(message, Reveal):
+            slot = (message.header.step, message.header.attempt)
+            last_reveal[slot] = max(last_reveal.get(slot, 0.0), t_wall)
+    decided: dict[tuple[int, int], float] = {}
+    honest = [p["drone"] for p in summary["processes"] if p["role"] == "drone"]
+    for drone in honest:
+        for line in (mission / "results" / "logs" / f"drone-{drone}.jsonl").open():
+            event = json.loads(line)
+            if event["event"] == "decided":
+                slot = (event["step"], event["attempt"])
+                decided[slot] = max(decided.get(slot, 0.0), event["t_wall"])
+    return [1000 * (decided[s] - last_reveal[s]) for s in sorted(decided) if s in last_reveal]
+
+
+def _processes(mission: Path) -> list[dict[str, Any]]:
+    path = mission / "results" / "processes.json"
+    try:
+        return list(json.loads(path.read_text()))
+    except (OSError, ValueError):
+        return []
+
+
+def _hwm_kib(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+# ---- the bare fan-in baseline -----------------------------------------------------------------
+
+
+def fan_in(n: int, rounds: int, period_s: float, *, verify: bool) -> dict[str, Any]:
+    """N plain bus processes, all-to-all, `rounds` simultaneous bursts. With `verify`,
+    every message is a signed Reveal that every receiver decodes and verifies."""
+    mission = f"bench-fanin-{n}-{os.getpid()}"
+    port = free_ports(1)[0]
+    with tempfile.TemporaryDirectory() as work, Supervisor() as supervisor:
+        out = Path(work)
+        router = [sys.executable, "-m", "launcher.cli", "router", "--no-multicast"]
+        supervisor.spawn("router", "router", [*router, "--listen", endpoint(port)], out / "r.out")
+        _wait_for_text(out / "r.out", "router listening on")
+        workers = []
+        for i in range(n):
+            argv = [sys.executable, __file__, "--fanin-worker", "--me", str(i), "--n", str(n)]
+            argv += ["--router", endpoint(port), "--mission", mission, "--period", str(period_s)]
+            argv += ["--rounds", str(rounds), *(["--verify"] if verify else [])]
+            workers.append(supervisor.spawn(f"w{i}", "worker", argv, out / f"w{i}.out"))
+        _go(mission, port, n, period_s)
+        deadline = time.monotonic() + 120 + rounds * period_s
+        while any(w.returncode is None for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        reports = [_last_json(out / f"w{i}.out") for i in range(n)]
+    latencies = []
+    for r in range(rounds):
+        pubs = [rep["pub"][r] for rep in reports if rep and rep["pub"][r] is not None]
+        done = [rep["done"][r] for rep in reports if rep]
+        if len(pubs) == n and all(d is not None for d in done):
+            latencies.append(1000 * (max(done) - max(pubs)))
+    return _percentiles(latencies) | {"rounds_complete": len(latencies), "rounds": rounds}
+
+
+def _go(mission: str, port: int, n: int, period_s: float) -> None:
+    """Once every worker's liveliness token is up, tell them all when round 0 is."""
+    session = zenoh.open(zenoh_config("client", connect=[endpoint(port)], multicast=False))
+    try:
+        present: set[str] = set()
+        lock = threading.Lock()
+
+        def on_token(sample: zenoh.Sample) -> None:
+            with lock:
+                present.add(str(sample.key_expr))
+
+        watcher = session.liveliness().declare_subscriber(
+            keys.all_alive(mission), on_token, history=True
+        )
+        deadline = time.monotonic() + 120
+        while len(present) < n and time.monotonic() < deadline:
+            time.sleep(0.1)
+        session.put(keys.control(mission, "go"), json.dumps(time.time() + 1.0).encode())
+        time.sleep(0.5)
+        watcher.undeclare()  # type: ignore[no-untyped-call]
+    finally:
+        session.close()  # type: ignore[no-untyped-call]
+
+
+def fanin_worker(args: argparse.Namespace) -> int:
+    """One fan-in process: publish at each round's instant, note when all N - 1 arrived."""
+    me, n, rounds, period = int(args.me), int(args.n), int(args.rounds), float(args.period)
+    config = zenoh_config("client", connect=[args.router], multicast=False)
+    subs = [keys.all_messages(args.mission), keys.control(args.mission, "go")]
+    bus = ZenohBus.open(config, args.mission, DroneId(me), subs, open_timeout_s=60)
+    signers = [Signer.from_hex(hashlib.sha256(b"%d" % i).hexdigest()) for i in range(n)]
+    decoder = Decoder(args.mission, 3, [s.public_hex for s in signers], commit_reveal=True)
+    pub: list[float | None] = [None] * rounds
+    done: list[float | None] = [None] * rounds
+    seen: list[set[str]] = [set() for _ in range(rounds)]
+    t0 = None
+    deadline = time.time() + 180
+    try:
+        while time.time() < deadline:
+            # Sleep until a sample arrives or our next publication is due, not in a spin.
+            due = t0 + (sum(p is not None for p in pub)) * period if t0 is not None else None
+            bus.wait(0.05 if due is None else min(0.05, max(0.0, due - time.time())))
+            for key, payload in bus.drain():
+                if key.endswith("/ctl/go"):
+                    t0 = float(json.loads(payload))
+                    continue
+                if args.verify:
+                    decoder.decode(payload)  # as a drone must, before it may count it
+                r = int(key.split("/")[3])
+                seen[r].add(key)
+                if len(seen[r]) == n - 1 and done[r] is None:
+                    done[r] = time.time()
+            if t0 is None:
+                continue
+            r = int((time.time() - t0) // period)
+            if 0 <= r < rounds and pub[r] is None:
+                key = keys.message(args.mission, r, Phase.REVEAL, DroneId(me))
+                payload = _reveal(args.mission, r, me, signers[me]) if args.verify else PAYLOAD
+                pub[r] = time.time()
+                bus.publish(key, payload)
+            if r >= rounds + 1 or all(d is not None for d in done):
+                break
+    finally:
+        bus.close()
+    print(json.dumps({"pub": pub, "done": done}), flush=True)
+    return 0
+
+
+def _reveal(mission: str, step: int, me: int, signer: Signer) -> bytes:
+    header = Header(mission, step, 0, DroneId(me))
+    return codec.encode(Reveal(header, (1234.5, -678.25, 90.125), bytes(16)), signer)
+
+
+def _wait_for_text(path: Path, text: str, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return
+        time.sleep(0.05)
+    raise RuntimeError(f"{path}: no {text!r} within {timeout_s} s")
+
+
+def _last_json(path: Path) -> dict[str, Any] | None:
+    for line in reversed(path.read_text(errors="replace").splitlines()):
+        if line.startswith("{"):
+            data = json.loads(line)
+            return data if isinstance(data, dict) else None
+    return None
+
+
+# ---- helpers -------------------------------------------------------------------------------------
+
+
+def _percentiles(samples_ms: list[float]) -> dict[str, Any]:
+    if not samples_ms:
+        return {"p50": None, "p95": None, "samples": 0}
+    ordered = sorted(samples_ms)
+    p95 = ordered[min(len(ordered) - 1, round(0.95 * (len(ordered) - 1)))]
+    return {"p50": _round(statistics.median(ordered)), "p95": _round(p95), "samples": len(ordered)}
+
+
+def _round(value: float) -> float:
+    return round(value, 1)
+
+
+def machine() -> dict[str, Any]:
+    model = next(
+        (
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        ),
+        platform.processor(),
+    )
+    mem_kib = int(Path("/proc/meminfo").read_text().split()[1])
+    return {
+        "cpus": os.cpu_count(),
+        "cpu_model": model,
+        "memory_gib": round(mem_kib / 2**20, 1),
+        "python": platform.python_version(),
+        "zenoh": importlib.metadata.version("eclipse-zenoh"),
+        "kernel": platform.release(),
+    }
+
+
+def _today() -> str:
+    return datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
