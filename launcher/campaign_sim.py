@@ -31,7 +31,7 @@ import enum
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -98,12 +98,8 @@ class CampaignDraw:
 
     def counts(self) -> tuple[IntArray, IntArray]:
         """(honest drones, zombies so far) at the solve of every step 0..K."""
-        lost = np.zeros(self.steps, np.int64)
-        turned = np.zeros(self.steps, np.int64)
-        for step, _ in self.zombies:
-            turned[step] += 1
-        for step, _ in self.captives:
-            lost[step] += 1
+        turned = np.bincount([s for s, _ in self.zombies], minlength=self.steps).astype(np.int64)
+        lost = np.bincount([s for s, _ in self.captives], minlength=self.steps).astype(np.int64)
         zombies = np.cumsum(turned)
         return self.drones - zombies - np.cumsum(lost), zombies
 
@@ -160,6 +156,9 @@ class PointResult:
                 trials, [t.excluding_fails_at is None for t in trials]
             ),
             "outcomes": dict(sorted(Counter(t.outcome for t in trials).items())),
+            "aborts_at_the_step_the_model_fails": sum(
+                t.aborted_at is not None and t.aborted_at == t.excluding_fails_at for t in trials
+            ),
             "missions_with_retries": sum(t.retried for t in trials),
             "missions_rescued_by_adoption": sum(t.rescued for t in trials),
             "wrong_decisions_where_model_passes": sum(
@@ -174,11 +173,13 @@ class PointResult:
 def _confusion(trials: list[TrialResult], passes: list[bool]) -> dict[str, int]:
     # How the simulator's verdict on each draw compares with a model's verdict on it.
     pairs = Counter((p, t.success) for p, t in zip(passes, trials, strict=True))
+    rescued = sum(t.success and t.rescued and not p for p, t in zip(passes, trials, strict=True))
     return {
         "both_pass": pairs[(True, True)],
         "both_fail": pairs[(False, False)],
         "model_pass_sim_fail": pairs[(True, False)],
         "model_fail_sim_pass": pairs[(False, True)],
+        "model_fail_sim_pass_rescued": rescued,  # ... after adopting f + 1 peers' decision
     }
 
 
@@ -189,15 +190,12 @@ def plan_for(drones: int, settings: SimSettings) -> PlannedMission:
     """The mission every trial at this n flies: K + 1 steps, budget from the live roster."""
     seed = int(np.random.SeedSequence([settings.seed, drones, _STREAM_TAG]).generate_state(1)[0])
     request = PlanRequest(
-        drones=drones,
-        dim=settings.dim,
-        seed=seed,
-        waypoints=settings.waypoints + 1,
-        fault_mode="roster",
-        radius_min_m=settings.radius_m,
-        radius_max_m=settings.radius_m,
+        drones=drones, dim=settings.dim, seed=seed, waypoints=settings.waypoints + 1
     )
-    return plan_mission(request)
+    radius = settings.radius_m
+    return plan_mission(
+        replace(request, fault_mode="roster", radius_min_m=radius, radius_max_m=radius)
+    )
 
 
 def draw_campaign(
