@@ -26,15 +26,16 @@ from unittest import mock
 
 import numpy as np
 import numpy.typing as npt
-from hypothesis import assume
+from hypothesis import assume, event
 from hypothesis import strategies as st
 
 import swarmd.core.node as node_module
+from adversary.behaviours import LieView, Output, Send, Tangent
 from launcher.plan import PlannedMission, PlanRequest, plan_mission
 from launcher.sim import SimConfig, SimOutcome, Simulation
 from launcher.sim_cli import sim_summary
 from swarmd.core.geometry import SolveResult, solve
-from swarmd.core.messages import DroneId
+from swarmd.core.messages import Decide, DroneId, Message
 from swarmd.mission import Manifest, StepPublic
 
 WAYPOINTS = 3  # steps per mission in the suite: enough for a strike to build up
@@ -79,6 +80,21 @@ def uncertified(planned: PlannedMission) -> PlannedMission:
         threshold=budget + m.dim + 1,
     )
     return dataclasses.replace(planned, manifest=manifest.signed_by(planned.authority))
+
+
+class ForgedDecisions(Tangent):
+    """A liar outside the library: tangent positions, and every Decide it publishes moved
+    3E along +x, so all liars agree on the same fake. Register it with
+    `monkeypatch.setitem(behaviours.BEHAVIOURS, ForgedDecisions.name, ForgedDecisions)`."""
+
+    name = "forged-decisions"
+
+    def lie(self, message: Message, view: LieView) -> list[Output]:
+        if not isinstance(message, Decide):
+            return super().lie(message, view)
+        fake = np.add(message.waypoint_enu_m, 0.0)
+        fake[0] += 3.0 * self.params.error_bound_m
+        return [Send(dataclasses.replace(message, waypoint_enu_m=tuple(map(float, fake))))]
 
 
 @dataclass(frozen=True)
@@ -237,4 +253,6 @@ def scenarios(
         loss=draw(loss),
         seed=draw(st.integers(0, 2**32 - 1)),
     )
+    event(f"n={plan.manifest.drones} d={plan.manifest.dim}")
+    event(f"strategy={config.strategy}")
     return plan, config

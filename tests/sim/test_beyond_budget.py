@@ -8,11 +8,13 @@ and with f ≥ n/2 the liars simply are the majority; what happens there is meas
 
 What keeps this regime safe is not a theorem. A fake needs T = f_s + m* + 1 supporters
 and at most f_s outliers (the solver's `max_outliers`), with f_s the planned budget. The
-certificate alone proves it only while f + f_s < n − m* (the outliers of a fake that
-catches m* honest reports then exceed f_s): at most one liar over the budget, and none
-when n − m* − 1 − slack is even. Beyond that it rests on the certificate's margin (m* is
-counted in a band of τ + 2σ around the fake, a real catch in τ), which these tests
-measure for the strategies we have.
+certificate alone proves it only while f + f_s < n − m* and no honest report is lost (a
+fake that catches m* honest reports then leaves more than f_s outliers): at most one liar
+over the budget, and none when n − m* − 1 − slack is even. Beyond that it rests on the
+certificate's margin (m* is counted in a band of τ + 2σ around the fake, a real catch in
+τ), which these tests measure for the strategies we have. At the paper's bound that margin
+is one report: without `max_outliers`, rushing colluders win 3/30 (d = 2) and 6/30 (d = 3)
+missions there (`benchmarks/sim.py`, controls).
 
 They also rest on every liar's Decide being its honest core's. A coalition of f_s + 1
 that forges matching decisions makes honest drones adopt its fake (`test_forged_...`,
@@ -21,18 +23,22 @@ a strict xfail that documents the hole until adoption needs more than f_s + 1).
 
 from __future__ import annotations
 
-import dataclasses
-
-import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from adversary import behaviours
-from adversary.behaviours import LieView, Output, Send, Tangent
-from launcher.plan import PlannedMission
 from launcher.sim import SimConfig
-from swarmd.core.messages import Decide, Message
-from tests.sim.conftest import Flight, beyond_budget, fly, mission, paper_bound, scenarios
+from tests.sim.conftest import (
+    STRATEGIES,
+    Flight,
+    ForgedDecisions,
+    beyond_budget,
+    fly,
+    mission,
+    paper_bound,
+    scenarios,
+)
 
 SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
 
@@ -45,11 +51,11 @@ def assert_holds_or_aborts_never_follows(flight: Flight) -> None:
         assert logs[drone].finished or logs[drone].aborted is not None, flight.describe()
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=SLOW)
-@given(scenarios(beyond_budget))
-def test_over_the_budget_the_swarm_never_follows_a_fake(
-    scenario: tuple[PlannedMission, SimConfig],
-) -> None:
+@pytest.mark.parametrize("strategy", STRATEGIES)
+@settings(max_examples=8, deadline=None, suppress_health_check=SLOW)
+@given(data=st.data())
+def test_over_the_budget_the_swarm_never_follows_a_fake(strategy: str, data: st.DataObject) -> None:
+    scenario = data.draw(scenarios(beyond_budget, strategies=st.just(strategy)))
     assert_holds_or_aborts_never_follows(fly(*scenario))
 
 
@@ -69,21 +75,9 @@ def test_aimed_fakes_one_over_the_budget_and_at_the_paper_bound(
 # ---- the known hole: forged decisions -------------------------------------------------------
 
 
-class ForgedDecisions(Tangent):
-    """Tangent positions, and every Decide moved 3E along +x: all liars agree on it."""
-
-    name = "forged-decisions"
-
-    def lie(self, message: Message, view: LieView) -> list[Output]:
-        if not isinstance(message, Decide):
-            return super().lie(message, view)
-        fake = np.add(message.waypoint_enu_m, 0.0)
-        fake[0] += 3.0 * self.params.error_bound_m
-        return [Send(dataclasses.replace(message, waypoint_enu_m=tuple(map(float, fake))))]
-
-
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="f_s + 1 forged matching Decides are adopted (Node._try_adopt needs only f_s + 1)",
 )
 def test_forged_decisions_one_over_the_budget_are_not_followed(

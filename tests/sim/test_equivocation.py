@@ -19,6 +19,7 @@ drones still deciding it; one that already flew to the last waypoint never hears
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -28,7 +29,7 @@ from swarmd import codec
 from swarmd.core.messages import DroneId, Evidence
 from swarmd.errors import PeerMisbehaved
 from swarmd.mission import Manifest
-from tests.sim.conftest import WAYPOINTS, Flight, fly, paper_bound, scenarios
+from tests.sim.conftest import STRATEGIES, WAYPOINTS, Flight, fly, paper_bound, scenarios
 
 SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
 EQUIVOCATE = st.just("equivocate")
@@ -65,7 +66,7 @@ def assert_no_honest_drone_excluded_for_equivocation(flight: Flight) -> None:
             )
 
 
-@settings(max_examples=20, deadline=None, suppress_health_check=SLOW)
+@settings(max_examples=40, deadline=None, suppress_health_check=SLOW)
 @given(
     scenarios(
         at_least_one_within_budget,
@@ -88,11 +89,16 @@ def test_every_equivocator_is_excluded_with_a_proof(
     assert_no_honest_drone_excluded_for_equivocation(flight)
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=SLOW)
-@given(scenarios(up_to_the_paper_bound, loss=st.sampled_from((0.0, 0.1))))
+@pytest.mark.parametrize("strategy", STRATEGIES)
+@settings(max_examples=7, deadline=None, suppress_health_check=SLOW)
+@given(data=st.data())
 def test_no_honest_drone_is_ever_excluded_for_equivocation(
-    scenario: tuple[PlannedMission, SimConfig],
+    strategy: str, data: st.DataObject
 ) -> None:
+    losses = st.sampled_from((0.0, 0.1))
+    scenario = data.draw(
+        scenarios(up_to_the_paper_bound, strategies=st.just(strategy), loss=losses)
+    )
     flight = fly(*scenario, tap=True)
     assert_no_honest_drone_excluded_for_equivocation(flight)
     assert not proven(flight) - flight.outcome.liars, flight.describe()

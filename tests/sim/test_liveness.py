@@ -41,15 +41,18 @@ def assert_completes(flight: Flight) -> None:
     assert flight.summary["honest_finished"] == flight.summary["honest_total"]
 
 
-@settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=SLOW)
-@given(scenarios(within_budget, loss=st.sampled_from((0.0, LOSS_AT_BUDGET))))
+@pytest.mark.parametrize("strategy", STRATEGIES)
+@settings(max_examples=10, deadline=None, derandomize=True, suppress_health_check=SLOW)
+@given(data=st.data())
 def test_within_the_budget_and_the_loss_limit_the_mission_completes(
-    scenario: tuple[PlannedMission, SimConfig],
+    strategy: str, data: st.DataObject
 ) -> None:
+    losses = st.sampled_from((0.0, LOSS_AT_BUDGET))
+    scenario = data.draw(scenarios(within_budget, strategies=st.just(strategy), loss=losses))
     assert_completes(fly(*scenario))
 
 
-@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=SLOW)
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=SLOW)
 @given(scenarios(no_liars, loss=st.sampled_from((0.01, 0.02, LOSS_WITHOUT_LIARS))))
 def test_without_liars_the_mission_survives_more_loss(
     scenario: tuple[PlannedMission, SimConfig],

@@ -3,17 +3,19 @@ further than the manifest's error bound E from the truth.
 
 This is checked on every decision of every honest drone (solved or adopted), over n,
 d, σ, f ≤ budget, every lying strategy, the step the liars start from, message loss,
-and commit-reveal on or off. It holds under the certificate's noise assumption (an
-honest report within 2σ of its point; the simulator's noise is unclipped Gaussian, so
-a run outside it is possible in principle, though its catch would still have to
-exceed m*). Loss does not weaken it: fewer reports can only lower a fake's catch.
+and commit-reveal on or off; and against liars outside the library that also forge
+matching decisions. It holds under the certificate's noise assumption (an honest report
+within 2σ of its point; the simulator's noise is unclipped Gaussian, so a run outside
+it is possible in principle, though its catch would still have to exceed m*). Loss does
+not weaken it: fewer reports can only lower a fake's catch.
 
-The control at the end drops the certificate and the solver's ambiguity check (test-only,
-through the harness) and shows the same liars then do get honest drones to follow a
-fake: the assertions here can fail. (Each rule alone is not enough to break: at the
-certified budget the honest majority outvotes these attacks even in a solver with no
-threshold rules, and without the certificate the ambiguity check mostly abstains; it
-missed a fake in 1 of 4 3-D plain-broadcast missions measured.)
+The control at the end publishes the same mission without its certificate (m* = d, so
+the budget becomes the paper's bound) and switches off the solver's ambiguity check
+(test-only, through the harness): rushing colluders within that budget then get honest
+drones to follow a fake, so the assertions here can fail. Measured in
+`benchmarks/sim.py`: uncertified alone, 16 of 30 3-D missions already follow the fake
+(RANSAC misses the rival sphere) while 2-D exhaustive search abstains; with the
+ambiguity check off too, 30 of 30 in both.
 """
 
 from __future__ import annotations
@@ -22,11 +24,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from launcher.plan import PlannedMission
+from adversary import behaviours
 from launcher.sim import SimConfig
 from tests.sim.conftest import (
     STRATEGIES,
     Flight,
+    ForgedDecisions,
     Weakening,
     fly,
     mission,
@@ -45,11 +48,13 @@ def assert_safe(flight: Flight) -> None:
     assert all(step["wrong_decisions"] == 0 for step in flight.summary["steps"])
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=SLOW)
-@given(scenarios(within_budget, loss=LOSSES))
+@pytest.mark.parametrize("strategy", STRATEGIES)
+@settings(max_examples=12, deadline=None, suppress_health_check=SLOW)
+@given(data=st.data())
 def test_no_honest_drone_follows_a_fake_within_the_budget(
-    scenario: tuple[PlannedMission, SimConfig],
+    strategy: str, data: st.DataObject
 ) -> None:
+    scenario = data.draw(scenarios(within_budget, strategies=st.just(strategy), loss=LOSSES))
     assert_safe(fly(*scenario))
 
 
@@ -63,6 +68,19 @@ def test_every_strategy_at_the_full_budget_n21_d3(strategy: str, commit_reveal: 
     assert_safe(flight)
     if strategy in ("collude", "tangent"):
         assert flight.outcome.aimed_lies > 0  # the attack really was aimed at a fake
+
+
+@pytest.mark.parametrize("commit_reveal", [True, False], ids=["commit-reveal", "plain"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_forged_decisions_within_the_budget_are_never_followed(
+    dim: int, commit_reveal: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Liars that also forge matching decisions: f_s of them cannot reach the f_s + 1
+    that adoption needs. (One more can: see test_beyond_budget.)"""
+    monkeypatch.setitem(behaviours.BEHAVIOURS, ForgedDecisions.name, ForgedDecisions)
+    planned = mission(21, dim, 2.0, 0, commit_reveal)
+    config = SimConfig(zombies=planned.manifest.fault_budget, strategy=ForgedDecisions.name, seed=2)
+    assert_safe(fly(planned, config))
 
 
 # ---- control: without the certificate and the ambiguity check the same liars win -------------
