@@ -20,8 +20,9 @@ For each step s (and each retry `attempt` of it) a drone walks these phases:
   HOLD     wait retry_hold_s, then retry the step (attempt + 1); after max_retries
            failed attempts, ABORT (return to launch). Never follow a guess.
 
-At any point before its own decision, f_s + 1 matching decisions from distinct peers
-let a drone adopt that waypoint (at least one of them is honest).
+At any point before its own decision, T_s matching decisions from distinct peers let
+a drone adopt that waypoint (at least one of them is honest, even a little beyond the
+fault budget).
 
 Evidence: two different signed messages from one sender for the same (step, attempt,
 phase) prove equivocation: the sender is excluded at once and the proof published.
@@ -475,8 +476,10 @@ class Node:
         ]
 
     def _try_adopt(self, now: float) -> None:
-        """Follow f_s + 1 matching peer decisions: at least one is an honest drone's."""
-        need = self.params.fault_budget_at(self.step, self._live_count()) + 1
+        """Follow T_s matching peer decisions. Within the budget f_s + 1 would do (one
+        of them is honest); T_s keeps at least m*_s + 1 - k honest among them when the
+        liars exceed the budget by k, so a forged set of decisions is not enough."""
+        need = self.params.threshold_at(self.step, self._live_count())
         best: list[Decide] = []
         for decision in self.decisions.values():
             group = self._agreeing(decision.waypoint_enu_m)

@@ -16,9 +16,9 @@ certificate's margin (m* is counted in a band of τ + 2σ around the fake, a rea
 is one report: without `max_outliers`, rushing colluders win 3/30 (d = 2) and 6/30 (d = 3)
 missions there (`benchmarks/sim.py`, controls).
 
-They also rest on every liar's Decide being its honest core's. A coalition of f_s + 1
-that forges matching decisions makes honest drones adopt its fake (`test_forged_...`,
-a strict xfail that documents the hole until adoption needs more than f_s + 1).
+Forged decisions are covered too: a drone adopts a waypoint only on T_s matching peer
+decisions, so a coalition of f_s + 1 forging matching decisions is not followed
+(`test_forged_...`; with the design's f_s + 1 it was).
 """
 
 from __future__ import annotations
@@ -75,11 +75,6 @@ def test_aimed_fakes_one_over_the_budget_and_at_the_paper_bound(
 # ---- the known hole: forged decisions -------------------------------------------------------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="f_s + 1 forged matching Decides are adopted (Node._try_adopt needs only f_s + 1)",
-)
 def test_forged_decisions_one_over_the_budget_are_not_followed(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
