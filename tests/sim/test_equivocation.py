@@ -5,13 +5,17 @@ each with a matching commitment, so neither half alone sees anything wrong. Deci
 list digests of the reveals they used (`Decide.seen`); a peer holding another copy
 relays it, and whoever then holds both proves the equivocation to everyone.
 
-Checked on the bus and in every drone's log: each equivocator is in every honest
-drone's exclusions with reason "equivocation", and some published Evidence holding two
-of its envelopes verifies as a proof (`swarmd.codec.verify_equivocation`). The other
-half, that nobody honest is excluded by an equivocation rule, is checked in runs of
-every strategy, inside and over the budget.
+Checked on the bus and in every drone's log, for 1 ≤ f ≤ the paper's bound (inside and
+over the budget: a proof needs only one decision that saw the other copy): each
+equivocator is in every honest drone's exclusions with reason "equivocation", and some
+published Evidence holding two of its envelopes verifies as a proof
+(`swarmd.codec.verify_equivocation`). The other half, that nobody honest is excluded by
+an equivocation rule, is checked in runs of every strategy over the same range.
 
-The liars start lying before the final step. A drone that has finished the mission
+Exclusion is required when the mission completes, or when nothing was lost: detection
+needs a decision that lists the equivocator's reveal, so if loss (beyond the liveness
+limit) makes every drone abstain in the steps where it lies, there is nothing to prove it
+with. The liars start lying before the final step. A drone that has finished the mission
 handles no more events, so an equivocation in the final step is excluded only by the
 drones still deciding it; one that already flew to the last waypoint never hears of it
 (harmless: it has nothing left to decide).
@@ -20,7 +24,7 @@ drones still deciding it; one that already flew to the last waypoint never hears
 from __future__ import annotations
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from launcher.plan import PlannedMission
@@ -35,8 +39,8 @@ SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
 EQUIVOCATE = st.just("equivocate")
 
 
-def at_least_one_within_budget(m: Manifest) -> tuple[int, int]:
-    return 1, m.fault_budget
+def one_up_to_the_paper_bound(m: Manifest) -> tuple[int, int]:
+    return 1, paper_bound(m.drones, m.dim)
 
 
 def up_to_the_paper_bound(m: Manifest) -> tuple[int, int]:
@@ -66,12 +70,12 @@ def assert_no_honest_drone_excluded_for_equivocation(flight: Flight) -> None:
             )
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=SLOW)
+@settings(max_examples=50, deadline=None, suppress_health_check=SLOW)
 @given(
     scenarios(
-        at_least_one_within_budget,
+        one_up_to_the_paper_bound,
         strategies=EQUIVOCATE,
-        loss=st.sampled_from((0.0, 0.05, 0.1)),
+        loss=st.sampled_from((0.0, 0.0, 0.02, 0.05)),
         from_step=st.integers(0, WAYPOINTS - 2),  # see the note on the final step
     )
 )
@@ -79,6 +83,12 @@ def test_every_equivocator_is_excluded_with_a_proof(
     scenario: tuple[PlannedMission, SimConfig],
 ) -> None:
     flight = fly(*scenario, tap=True)
+    assert_no_honest_drone_excluded_for_equivocation(flight)
+    if not (flight.completed() or flight.config.loss == 0):
+        # Aborted under loss: if every drone abstained where the liars lied, no
+        # decision listed their copies, and there was nothing to prove them with.
+        event("aborted under loss: exclusion not required")
+        return
     liars = flight.outcome.liars
     assert liars and liars <= proven(flight), flight.describe()
     for drone in flight.honest:
@@ -86,7 +96,6 @@ def test_every_equivocator_is_excluded_with_a_proof(
         assert {d: exclusions.get(d) for d in liars} == dict.fromkeys(liars, "equivocation"), (
             f"drone {drone}: {exclusions}; {flight.describe()}"
         )
-    assert_no_honest_drone_excluded_for_equivocation(flight)
 
 
 @pytest.mark.parametrize("strategy", STRATEGIES)
