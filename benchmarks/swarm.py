@@ -12,9 +12,11 @@ For every N (d = 3, K = 5 waypoints, no zombies) it
      processes on the same bus code (`ZenohBus`, client mode, one router) publish one
      Reveal-sized message each at the same instant, `--rounds` times; the latency is
      from the last publication to every process holding all N - 1 messages;
-  3. samples every drone process's peak RSS (VmHWM in /proc/<pid>/status) while it
-     runs, and takes the launcher's start-up time from summary.json (invocation until
-     every drone has logged `start`).
+     A second fan-in sends real signed Reveals that every receiver decodes and
+     verifies (`swarmd.codec`), as a drone must: the crypto floor of one phase;
+  3. samples every drone process's peak RSS (VmHWM), PSS and private dirty memory
+     (/proc/<pid>/smaps_rollup) while it runs, and takes the launcher's start-up time
+     from summary.json (invocation until every drone has logged `start`).
 It prints one JSON document. `--quick` flies N = 10 only, with 2 waypoints.
 """
 
@@ -57,6 +59,13 @@ from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
 TIME_SCALES = {10: 10.0, 25: 5.0, 50: 4.0, 100: 2.0}
 PAYLOAD = bytes(137)  # the size of a signed 3-D Reveal envelope
 FANIN_PERIOD_S = {10: 0.5, 25: 0.5, 50: 1.0, 100: 2.0}
+# Peak resident set (what the target is about), and the proportional and private
+# shares: the pages of Python, numpy and zenoh are shared by every drone process.
+MEMORY = {
+    "rss": ("status", "VmHWM:"),
+    "pss": ("smaps_rollup", "Pss:"),
+    "private": ("smaps_rollup", "Private_Dirty:"),
+}
 RUN_TIMEOUT_S = 900.0
 
 
@@ -68,7 +77,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     waypoints = 2 if args.quick else 5
     rounds = 5 if args.quick else args.rounds
     with tempfile.TemporaryDirectory(prefix="geoswarm-bench-") as work:
-        results = [measure(n, waypoints, rounds, Path(work)) for n in sizes]
+        results = []
+        for n in sizes:
+            results.append(measure(n, waypoints, rounds, Path(work)))
+            print(json.dumps(results[-1]), file=sys.stderr)  # progress: one line per N
     json.dump({"date": _today(), "machine": machine(), "runs": results}, sys.stdout, indent=1)
     print()
     return 0
@@ -116,8 +128,11 @@ def fly(mission: Path, scale: float) -> dict[str, Any]:
     """`swarm run` as a subprocess, with an observer on the router and an RSS sampler."""
     argv = [sys.executable, "-m", "launcher.cli", "run", str(mission), "--json"]
     argv += ["--time-scale", str(scale)]
-    launcher = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
-    peaks: dict[int, int] = {}
+    # A file, not a pipe: the summary outgrows a pipe's buffer long before we read it.
+    summary_out = mission.parent / f"{mission.name}.summary.json"
+    with summary_out.open("wb") as out:
+        launcher = subprocess.Popen(argv, stdout=out, stderr=subprocess.DEVNULL)
+    peaks: dict[int, dict[str, int]] = {}
     reveals: list[tuple[float, str, bytes]] = []
     session = None
     try:
@@ -128,17 +143,16 @@ def fly(mission: Path, scale: float) -> dict[str, Any]:
                 session = _observe(mission, procs, reveals)
             for proc in procs:
                 if proc["role"] != "router":
-                    peaks[proc["pid"]] = max(peaks.get(proc["pid"], 0), _hwm_kib(proc["pid"]))
+                    _sample_memory(proc["pid"], peaks.setdefault(proc["pid"], {}))
             time.sleep(0.5)
-        out, _ = launcher.communicate(timeout=60)
+        launcher.wait(timeout=60)
     finally:
         if launcher.poll() is None:
             launcher.terminate()
             launcher.wait()
         if session is not None:
             session.close()  # type: ignore[no-untyped-call]
-    summary = json.loads(out)
-    rss = sorted(v / 1024 for v in peaks.values() if v)
+    summary = json.loads(summary_out.read_text())
     return {
         "success": summary["success"],
         "outcome": summary["outcome"],
@@ -146,9 +160,7 @@ def fly(mission: Path, scale: float) -> dict[str, Any]:
         "wall_s": round(summary["wall_time_s"], 1),
         "mission_s": round(summary["mission_time_s"], 1),
         "consensus_ms": _percentiles(consensus_latencies(mission, summary, reveals)),
-        "rss_mib": {"median": _round(statistics.median(rss)), "max": _round(max(rss))}
-        if rss
-        else None,
+        **{f"{kind}_mib": _spread([p.get(kind, 0) for p in peaks.values()]) for kind in MEMORY},
     }
 
 
@@ -203,14 +215,22 @@ def _processes(mission: Path) -> list[dict[str, Any]]:
         return []
 
 
-def _hwm_kib(pid: int) -> int:
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1])
-    except OSError:
-        pass
-    return 0
+def _sample_memory(pid: int, peak: dict[str, int]) -> None:
+    """Keep the peak of each MEMORY figure of `pid` (KiB) seen so far."""
+    for kind, (path, field) in MEMORY.items():
+        try:
+            for line in Path(f"/proc/{pid}/{path}").read_text().splitlines():
+                if line.startswith(field):
+                    peak[kind] = max(peak.get(kind, 0), int(line.split()[1]))
+        except OSError:
+            return  # it has exited: its peaks so far stand
+
+
+def _spread(kib: list[int]) -> dict[str, float] | None:
+    values = sorted(v / 1024 for v in kib if v)
+    if not values:
+        return None
+    return {"median": _round(statistics.median(values)), "max": _round(values[-1])}
 
 
 # ---- the bare fan-in baseline -----------------------------------------------------------------

@@ -102,6 +102,10 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
     for flag, value in (("--time-scale", args.time_scale), ("--lease", args.lease)):
         if not (math.isfinite(value) and value > 0):
             raise ConfigError(f"{flag} must be a positive number, got {value}")
+    if args.start_wait is not None and not (
+        math.isfinite(args.start_wait) and args.start_wait >= 0
+    ):
+        raise ConfigError(f"--start-wait must be a non-negative number, got {args.start_wait}")
     if args.timeout is not None and not args.timeout > 0:
         raise ConfigError(f"--timeout must be positive, got {args.timeout}")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
