@@ -114,7 +114,7 @@ class TrialResult:
     excluding_fails_at: int | None  # the same with strike exclusions of zombies
     aborted_at: int | None = None  # the first step at which a surviving honest drone aborted
     retried: bool = False  # a surviving honest drone decided some step at a second attempt
-    rescued: bool = False  # ... or, having abstained at a step, adopted f + 1 peers' decision
+    rescued: bool = False  # ... or, having abstained at a step, adopted its peers' decision
     liars_excluded: int = 0  # zombies that some surviving honest drone excluded
     abstentions: Counter[str] = field(default_factory=Counter)
     wall_s: float = 0.0
@@ -179,7 +179,7 @@ def _confusion(trials: list[TrialResult], passes: list[bool]) -> dict[str, int]:
         "both_fail": pairs[(False, False)],
         "model_pass_sim_fail": pairs[(True, False)],
         "model_fail_sim_pass": pairs[(False, True)],
-        "model_fail_sim_pass_rescued": rescued,  # ... after adopting f + 1 peers' decision
+        "model_fail_sim_pass_rescued": rescued,  # ... after adopting peers' decision
     }
 
 
