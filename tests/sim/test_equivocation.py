@@ -15,10 +15,11 @@ an equivocation rule, is checked in runs of every strategy over the same range.
 Exclusion is required when the mission completes, or when nothing was lost: detection
 needs a decision that lists the equivocator's reveal, so if loss (beyond the liveness
 limit) makes every drone abstain in the steps where it lies, there is nothing to prove it
-with. The liars start lying before the final step. A drone that has finished the mission
-handles no more events, so an equivocation in the final step is excluded only by the
-drones still deciding it; one that already flew to the last waypoint never hears of it
-(harmless: it has nothing left to decide).
+with. It is required of equivocations before the final step (read off the bus): a drone
+that has finished the mission handles no more events, so an equivocation in the final
+step is excluded only by the drones still deciding it (harmless: the others have nothing
+left to decide). The bus also shows the reason no honest drone can be excluded: none ever
+signs two envelopes for one slot.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from hypothesis import strategies as st
 from launcher.plan import PlannedMission
 from launcher.sim import SimConfig
 from swarmd import codec
-from swarmd.core.messages import DroneId, Evidence
+from swarmd.core.messages import DroneId, Evidence, Message, Phase, phase_of
 from swarmd.errors import PeerMisbehaved
 from swarmd.mission import Manifest
 from tests.sim.conftest import STRATEGIES, WAYPOINTS, Flight, fly, paper_bound, scenarios
@@ -47,18 +48,41 @@ def up_to_the_paper_bound(m: Manifest) -> tuple[int, int]:
     return 0, paper_bound(m.drones, m.dim)
 
 
+def decoded(flight: Flight) -> list[tuple[bytes, Message]]:
+    """Every distinct envelope that went on the bus, with its message."""
+    decoder = codec.Decoder.from_manifest(flight.manifest)
+    out = []
+    for raw in set(flight.published):
+        try:
+            out.append((raw, decoder.decode(raw)))
+        except PeerMisbehaved:
+            continue
+    return out
+
+
 def proven(flight: Flight) -> set[DroneId]:
     """Drones against which some published Evidence is a valid equivocation proof."""
     decoder = codec.Decoder.from_manifest(flight.manifest)
-    accused = set()
-    for raw in set(flight.published):
-        try:
-            message = decoder.decode(raw)
-        except PeerMisbehaved:
-            continue
-        if isinstance(message, Evidence) and codec.verify_equivocation(message, decoder):
-            accused.add(message.accused)
-    return accused
+    return {
+        m.accused
+        for _, m in decoded(flight)
+        if isinstance(m, Evidence) and codec.verify_equivocation(m, decoder)
+    }
+
+
+def first_equivocations(flight: Flight) -> dict[DroneId, int]:
+    """Each sender that put two different envelopes for one (step, attempt, kind) on the
+    bus, and the first step at which it did."""
+    slots: dict[tuple[DroneId, int, int, Phase], set[bytes]] = {}
+    for raw, m in decoded(flight):
+        if not isinstance(m, Evidence):
+            h = m.header
+            slots.setdefault((h.sender, h.step, h.attempt, phase_of(m)), set()).add(raw)
+    first: dict[DroneId, int] = {}
+    for (sender, step, _, _), envelopes in slots.items():
+        if len(envelopes) > 1:
+            first[sender] = min(first.get(sender, step), step)
+    return first
 
 
 def assert_no_honest_drone_excluded_for_equivocation(flight: Flight) -> None:
@@ -89,8 +113,15 @@ def test_every_equivocator_is_excluded_with_a_proof(
         # decision listed their copies, and there was nothing to prove them with.
         event("aborted under loss: exclusion not required")
         return
-    liars = flight.outcome.liars
-    assert liars and liars <= proven(flight), flight.describe()
+    equivocated = first_equivocations(flight)
+    assert set(equivocated) <= flight.outcome.liars, flight.describe()
+    # A liar that only got to equivocate in the final step (it may adopt a step before
+    # ever revealing) is excluded only by the drones still deciding it.
+    liars = {d for d, step in equivocated.items() if step < WAYPOINTS - 1}
+    if not liars:
+        event("equivocated only in the final step, or not at all")
+        return
+    assert liars <= proven(flight), flight.describe()
     for drone in flight.honest:
         exclusions = flight.exclusions(drone)
         assert {d: exclusions.get(d) for d in liars} == dict.fromkeys(liars, "equivocation"), (
@@ -111,3 +142,5 @@ def test_no_honest_drone_is_ever_excluded_for_equivocation(
     flight = fly(*scenario, tap=True)
     assert_no_honest_drone_excluded_for_equivocation(flight)
     assert not proven(flight) - flight.outcome.liars, flight.describe()
+    # The reason: no honest drone ever signs two envelopes for one slot.
+    assert not set(first_equivocations(flight)) - flight.outcome.liars, flight.describe()
