@@ -156,6 +156,9 @@ def fly(mission: Path, scale: float) -> dict[str, Any]:
     return {
         "success": summary["success"],
         "outcome": summary["outcome"],
+        "honest_finished": summary["honest_finished"],
+        "wrong_decisions": summary["wrong_decisions"],
+        "max_error_m": _round(max((s["max_error_m"] or 0.0) for s in summary["steps"])),
         "startup_s": round(summary["startup_s"] or 0.0, 2),
         "wall_s": round(summary["wall_time_s"], 1),
         "mission_s": round(summary["mission_time_s"], 1),
