@@ -20,9 +20,8 @@ For each step s (and each retry `attempt` of it) a drone walks these phases:
   HOLD     wait retry_hold_s, then retry the step (attempt + 1); after max_retries
            failed attempts, ABORT (return to launch). Never follow a guess.
 
-At any point before its own decision, T_s matching decisions from distinct peers let
-a drone adopt that waypoint (at least one of them is honest, even a little beyond the
-fault budget).
+At any point before its own decision, a drone adopts a waypoint that more live peers
+decided than the paper's bound of liars could forge (so at least one is honest).
 
 Evidence: two different signed messages from one sender for the same (step, attempt,
 phase) prove equivocation: the sender is excluded at once and the proof published.
@@ -468,18 +467,24 @@ class Node:
 
     def _agreeing(self, waypoint: tuple[float, ...]) -> list[Decide]:
         target = np.array(waypoint)
+        members = self.members
         return [
             d
             for s, d in self.decisions.items()
-            if s not in self.excluded
+            if s in members
             and np.linalg.norm(np.array(d.waypoint_enu_m) - target) <= self.params.match_m
         ]
 
     def _try_adopt(self, now: float) -> None:
-        """Follow T_s matching peer decisions. Within the budget f_s + 1 would do (one
-        of them is honest); T_s keeps at least m*_s + 1 - k honest among them when the
-        liars exceed the budget by k, so a forged set of decisions is not enough."""
-        need = self.params.threshold_at(self.step, self._live_count())
+        """Follow a waypoint that more peers decided than liars could forge.
+
+        Within the budget f_s + 1 matching decisions would do. Taking the paper's bound
+        P = ⌊(m - d - 1)/2⌋ instead (no algorithm tolerates more liars than that) keeps
+        a forged set of decisions out up to P liars, while a drone that missed a report
+        still finds P + 1 honest peers to follow (T_s would often be too many)."""
+        members = len(self.members)
+        paper_bound = (members - self.params.dim - 1) // 2
+        need = max(self.params.fault_budget_at(self.step, self._live_count()), paper_bound) + 1
         best: list[Decide] = []
         for decision in self.decisions.values():
             group = self._agreeing(decision.waypoint_enu_m)

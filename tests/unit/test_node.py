@@ -1,7 +1,7 @@
 """The protocol core's state machine, driven by hand-built events (no simulator).
 
-Five drones in 2-D, fault budget f = 1 and m* = 2, so the threshold is T = 4, and
-T matching peer decisions are what it takes to adopt one. We are drone 0; peers 1-4 are
+Five drones in 2-D, fault budget f = 1 and m* = 2, so the threshold is T = 4 and
+f + 1 = 2 matching decisions are enough to adopt. We are drone 0; peers 1-4 are
 played by hand. Every peer message is a real signed envelope from `swarmd.codec`,
 so the equivocation and duplicate checks see the bytes a network would carry.
 """
@@ -120,14 +120,6 @@ def decide(
     return Decide(hdr(sender, step, attempt), waypoint, everyone, (), ())
 
 
-def adopt(node: Node, now: float, step: int = 0, attempt: int = 0) -> list[ev.Action]:
-    """Feed T = 4 matching peer decisions (drones 1-4); the last one makes us adopt."""
-    actions: list[ev.Action] = []
-    for i, sender in enumerate(range(1, 5)):
-        actions += node.handle(rx(now + 0.01 * i, decide(sender, Q[step], step, attempt)))
-    return actions
-
-
 def envelope(message: Message) -> bytes:
     return encode(message, SIGNERS[message.header.sender])
 
@@ -244,7 +236,7 @@ def test_a_clean_step_walks_every_phase_in_order() -> None:
 
 def test_the_last_step_finishes_and_then_ignores_everything() -> None:
     node = make_node(directions=DIRECTIONS[:1], m_stars=(2,))
-    actions = adopt(node, 1.0)
+    actions = node.handle(rx(1.0, decide(1))) + node.handle(rx(1.1, decide(2)))
     assert phase(node) is Phase.DONE
     assert of_type(actions, ev.Finished) and of_type(actions, ev.FlyTo) == [ev.FlyTo(Q[0], 1)]
     assert node.handle(rx(2.0, commit(3))) == []
@@ -376,14 +368,11 @@ def test_no_decision_holds_retries_then_aborts_after_max_retries() -> None:
 # ---- decisions ---------------------------------------------------------------------------------
 
 
-def test_threshold_many_matching_decisions_are_adopted() -> None:
+def test_f_plus_one_matching_decisions_are_adopted() -> None:
     node = make_node()
+    assert not node.handle(rx(1.0, decide(1)))  # one decision may be a liar's
     nearby = (Q[0][0] + 1.0, Q[0][1])
-    # f + 1 = 2 would hold one honest decision within the budget, but not beyond it.
-    assert not node.handle(rx(1.0, decide(1)))
-    assert not node.handle(rx(1.05, decide(2)))
-    assert not node.handle(rx(1.08, decide(3, nearby)))
-    actions = node.handle(rx(1.1, decide(4, nearby)))
+    actions = node.handle(rx(1.1, decide(2, nearby)))
     (decided,) = of_type(actions, ev.Decided)
     assert isinstance(decided, ev.Decided) and decided.adopted and decided.step == 0
     assert decided.waypoint_enu_m == pytest.approx((Q[0][0] + 0.5, Q[0][1]))  # the median
@@ -480,7 +469,8 @@ def test_stale_and_future_steps_are_rejected_and_the_next_step_is_held() -> None
     assert rejected(node, "future_step") == 1
     node.handle(rx(1.1, commit(4, step=1)))  # one step ahead: held, not rejected
     assert node.pending and not rejected(node, "stale_step")
-    adopt(node, 1.2)  # on to step 1, where the held commit lands
+    node.handle(rx(1.2, decide(1)))
+    node.handle(rx(1.3, decide(2)))  # adopt: on to step 1, where the held commit lands
     assert node.step == 1 and DroneId(4) in node.round.commits
     node.handle(rx(2.0, commit(3, step=0)))
     assert rejected(node, "stale_step") == 1
@@ -493,7 +483,9 @@ def test_older_attempts_are_stale_but_their_decisions_still_count() -> None:
     assert node.attempt == 1
     node.handle(rx(100.0, commit(3, attempt=0)))
     assert rejected(node, "stale_step") == 1
-    assert of_type(adopt(node, 100.1, attempt=0), ev.Decided)
+    node.handle(rx(100.1, decide(1, attempt=0)))
+    actions = node.handle(rx(100.2, decide(2, attempt=0)))
+    assert of_type(actions, ev.Decided)
 
 
 def test_a_later_attempt_is_held_until_we_retry() -> None:
