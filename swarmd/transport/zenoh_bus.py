@@ -160,7 +160,6 @@ class ZenohBus:
         self._grace_until = 0.0
         self._absent_since: dict[DroneId, float] = {}
         self._closed = False
-        self._token = session.liveliness().declare_token(keys.alive(mission, me))
         self._subscribers: list[zenoh.Subscriber[None]] = [
             session.liveliness().declare_subscriber(
                 keys.all_alive(mission), self._on_token, history=True
@@ -170,6 +169,9 @@ class ZenohBus:
                 for k in subscriptions
             ),
         ]
+        # Last: peers (and the launcher) take our token as "up", so everything else,
+        # including the caller's signal handlers, should be in place by the time they see it.
+        self._token = session.liveliness().declare_token(keys.alive(mission, me))
 
     @classmethod
     def open(
