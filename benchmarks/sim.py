@@ -37,11 +37,13 @@ import os
 import platform
 import resource
 import statistics
+import subprocess
 import sys
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any
 from unittest import mock
 
@@ -325,6 +327,23 @@ def plans_used(effort: Effort) -> list[Json]:
     return out
 
 
+def code_state() -> Json:
+    """The commit measured, and which protocol-side files differed from it."""
+    root = Path(__file__).resolve().parents[1]
+
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(
+                ["git", *args], cwd=root, capture_output=True, text=True, check=True
+            )
+        except (OSError, subprocess.CalledProcessError):
+            return None
+        return done.stdout.strip()
+
+    dirty = git("status", "--porcelain", "--", "swarmd", "launcher", "adversary")
+    return {"commit": git("rev-parse", "HEAD"), "uncommitted": dirty.splitlines() if dirty else []}
+
+
 def machine() -> Json:
     return {
         "python": platform.python_version(),
@@ -335,7 +354,7 @@ def machine() -> Json:
 
 
 def run_benchmark(effort: Effort, workers: int, quick: bool, loss_sweep: bool) -> Json:
-    started = time.perf_counter()
+    started, code = time.perf_counter(), code_state()  # the code imported now is measured
     load = {"start": os.getloadavg()[0]}
     throughput, target = speed(effort)
     load["after_timing"] = os.getloadavg()[0]
@@ -343,6 +362,7 @@ def run_benchmark(effort: Effort, workers: int, quick: bool, loss_sweep: bool) -
     document: Json = {
         "benchmark": "sim",
         "machine": {**machine(), "load_average_1m": load},
+        "code": code,
         "config": {
             "quick": quick,
             "workers": workers,

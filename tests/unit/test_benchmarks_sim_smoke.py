@@ -36,6 +36,7 @@ def test_document_has_every_section(figures: dict[str, Any]) -> None:
     assert set(figures) >= {
         "benchmark",
         "machine",
+        "code",
         "config",
         "throughput",
         "targets",
