@@ -34,15 +34,10 @@ from swarmd.vehicle.base import VEHICLES
 EXIT_USAGE = 2
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse whose errors are ConfigErrors (one line on stderr, exit 2)."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise ConfigError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="swarm-adversary", description="attacks on a geoswarm swarm")
+    parser = swarmd_cli.StrictParser(
+        prog="swarm-adversary", description="attacks on a geoswarm swarm"
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     zombie = sub.add_parser(
         "zombie",

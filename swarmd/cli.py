@@ -38,7 +38,7 @@ from swarmd.vehicle.base import VEHICLES, make_vehicle, spec_for
 EXIT_USAGE = 2
 
 
-class _Parser(argparse.ArgumentParser):
+class StrictParser(argparse.ArgumentParser):
     """argparse whose errors become SwarmErrors (one line, exit 2) instead of exits."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
@@ -46,7 +46,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="swarmd", description="one geoswarm drone")
+    p = StrictParser(prog="swarmd", description="one geoswarm drone")
     p.add_argument("--manifest", type=Path, required=True, help="the mission's manifest.json")
     p.add_argument("--clue", type=Path, required=True, help="this drone's clues/drone-<i>.json")
     p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
