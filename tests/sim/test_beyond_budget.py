@@ -13,12 +13,13 @@ fake that catches m* honest reports then leaves more than f_s outliers): at most
 over the budget, and none when n − m* − 1 − slack is even. Beyond that it rests on the
 certificate's margin (m* is counted in a band of τ + 2σ around the fake, a real catch in
 τ), which these tests measure for the strategies we have. At the paper's bound that margin
-is one report: without `max_outliers`, rushing colluders win 3/30 (d = 2) and 6/30 (d = 3)
+is one report: without `max_outliers`, rushing colluders win 1/30 (d = 2) and 6/30 (d = 3)
 missions there (`benchmarks/sim.py`, controls).
 
-Forged decisions are covered too: a drone adopts a waypoint only on T_s matching peer
-decisions, so a coalition of f_s + 1 forging matching decisions is not followed
-(`test_forged_...`; with the design's f_s + 1 it was).
+Forged decisions are covered too: a drone adopts a waypoint only on matching decisions from
+more peers than the paper's bound P of liars (P + 1 ≥ f_s + 1), so a coalition of f_s + 1
+forging matching decisions is not followed (`test_forged_...`; with the design's f_s + 1
+it was, by every honest drone).
 """
 
 from __future__ import annotations

@@ -1,13 +1,17 @@
 """Liveness: with f within the budget and loss within the measured limits, the mission
 completes: every honest drone reaches the last waypoint, with no wrong decision.
 
-The limits are measured, not derived (see docs/protocol.md). A drone needs T_s reports
+The limits are measured, not derived (docs/protocol.md §6). A drone needs T_s reports
 to decide itself, or matching decisions from more live peers than the paper's bound
 P = ⌊(m − d − 1)/2⌋ of liars could forge, to adopt. At the full budget with silent
 liars there may be exactly T_s honest drones, so a drone that misses one report cannot
 decide itself; it adopts from its P + 1 ≤ T_s − 1 honest peers instead. (With the
 stricter rule "adopt on T_s decisions" that case aborted; see the full-budget test.)
-The stated limits: f ≤ budget and no loss; no liars and loss ≤ 2%. The tests are
+Over 9 plans x 7 strategies x commit-reveal on/off x 3 seeds (378 missions per point):
+f = budget completed 378 at loss 0 and at 0.5%, 375 at 1%, 363 at 2%; with no liars
+(54 distinct missions) 54 up to 5%, 47 at 10%.
+
+The stated limits: f ≤ budget and loss ≤ 0.5%; no liars and loss ≤ 5%. The tests are
 derandomized (the same examples every run); the control shows the assertion can fail.
 """
 
@@ -23,7 +27,8 @@ from swarmd.mission import Manifest
 from tests.sim.conftest import STRATEGIES, Flight, fly, mission, scenarios
 
 SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
-LOSS_WITHOUT_LIARS = 0.02
+LOSS_AT_BUDGET = 0.005
+LOSS_WITHOUT_LIARS = 0.05
 
 
 def up_to_the_budget(m: Manifest) -> tuple[int, int]:
@@ -43,15 +48,16 @@ def assert_completes(flight: Flight) -> None:
 @pytest.mark.parametrize("strategy", STRATEGIES)
 @settings(max_examples=10, deadline=None, derandomize=True, suppress_health_check=SLOW)
 @given(data=st.data())
-def test_within_the_budget_without_loss_the_mission_completes(
+def test_within_the_budget_and_the_loss_limit_the_mission_completes(
     strategy: str, data: st.DataObject
 ) -> None:
-    scenario = data.draw(scenarios(up_to_the_budget, strategies=st.just(strategy)))
+    losses = st.sampled_from((0.0, LOSS_AT_BUDGET))
+    scenario = data.draw(scenarios(up_to_the_budget, strategies=st.just(strategy), loss=losses))
     assert_completes(fly(*scenario))
 
 
 @settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=SLOW)
-@given(scenarios(no_liars, loss=st.sampled_from((0.005, 0.01, LOSS_WITHOUT_LIARS))))
+@given(scenarios(no_liars, loss=st.sampled_from((0.01, 0.02, LOSS_WITHOUT_LIARS))))
 def test_without_liars_the_mission_survives_some_loss(
     scenario: tuple[PlannedMission, SimConfig],
 ) -> None:
@@ -63,7 +69,8 @@ def test_without_liars_the_mission_survives_some_loss(
 def test_every_strategy_at_the_full_budget_n21_d2(strategy: str, commit_reveal: bool) -> None:
     planned = mission(21, 2, 2.0, 1, commit_reveal)
     zombies = planned.manifest.fault_budget
-    assert_completes(fly(planned, SimConfig(zombies=zombies, strategy=strategy, seed=7)))
+    config = SimConfig(zombies=zombies, strategy=strategy, loss=LOSS_AT_BUDGET, seed=7)
+    assert_completes(fly(planned, config))
 
 
 def test_full_budget_silent_liars_without_loss_completes() -> None:

@@ -75,8 +75,8 @@ def test_every_strategy_at_the_full_budget_n21_d3(strategy: str, commit_reveal: 
 def test_forged_decisions_within_the_budget_are_never_followed(
     dim: int, commit_reveal: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Liars that also forge matching decisions: f_s of them cannot reach the f_s + 1
-    that adoption needs. (One more can: see test_beyond_budget.)"""
+    """Liars that also forge matching decisions: f_s of them cannot reach the P + 1 that
+    adoption needs (P + 1 ≥ f_s + 1; beyond the budget see test_beyond_budget)."""
     monkeypatch.setitem(behaviours.BEHAVIOURS, ForgedDecisions.name, ForgedDecisions)
     planned = mission(21, dim, 2.0, 0, commit_reveal)
     config = SimConfig(zombies=planned.manifest.fault_budget, strategy=ForgedDecisions.name, seed=2)
