@@ -14,7 +14,6 @@ daemon's: 0 finished, 1 aborted, 2 bad usage or input, 128 + N after signal N.
 from __future__ import annotations
 
 import argparse
-import math
 import secrets
 import sys
 import traceback
@@ -29,7 +28,6 @@ from swarmd.core.messages import DroneId
 from swarmd.daemon import EXIT_CRASHED
 from swarmd.errors import ConfigError, SwarmError
 from swarmd.mission import Clue, Manifest, load_clue, load_manifest, protocol_params
-from swarmd.vehicle.base import VEHICLES
 
 EXIT_USAGE = 2
 
@@ -58,7 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         own, rest = build_parser().parse_known_args(argv)
         daemon_args = swarmd_cli.build_parser().parse_args(rest)
-        _check(daemon_args)
+        swarmd_cli.check_args(daemon_args)
         manifest = load_manifest(daemon_args.manifest)
         clue = load_clue(daemon_args.clue, manifest)
         hook = build_hook(manifest, clue, own)
@@ -96,21 +94,6 @@ def run_zombie(args: argparse.Namespace, manifest: Manifest, clue: Clue, hook: Z
     except Exception:
         traceback.print_exc()  # our own bug: loud, with the daemon's crash code
         return EXIT_CRASHED
-
-
-def _check(args: argparse.Namespace) -> None:
-    for flag, value in (("--time-scale", args.time_scale), ("--lease", args.lease)):
-        if not (math.isfinite(value) and value > 0):
-            raise ConfigError(f"{flag} must be a positive number, got {value}")
-    if not (math.isfinite(args.start_wait) and args.start_wait >= 0):
-        raise ConfigError(f"--start-wait must be a non-negative number, got {args.start_wait}")
-    if args.vehicle not in VEHICLES:
-        raise ConfigError(f"--vehicle: unknown backend {args.vehicle!r}")
-    for flag, path in (("--manifest", args.manifest), ("--clue", args.clue)):
-        if not path.is_file():
-            raise ConfigError(f"{flag} {path}: no such file")
-    if args.log is not None and not args.log.parent.is_dir():
-        raise ConfigError(f"--log {args.log}: directory {args.log.parent} does not exist")
 
 
 def _coalition(text: str | None, drones: int) -> set[DroneId]:

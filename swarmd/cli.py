@@ -72,7 +72,7 @@ def main(argv: Sequence[str] | None = None, outgoing: OutgoingHook | None = None
     `outgoing` is for `adversary.zombie`, which runs this same entry point with a hook."""
     try:
         args = build_parser().parse_args(argv)
-        _check(args)
+        check_args(args)
         manifest = load_manifest(args.manifest)
         clue = load_clue(args.clue, manifest)
         return run_drone(args, manifest, clue, outgoing=outgoing)
@@ -84,7 +84,8 @@ def main(argv: Sequence[str] | None = None, outgoing: OutgoingHook | None = None
         return EXIT_CRASHED
 
 
-def _check(args: argparse.Namespace) -> None:
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse bad swarmd flags with a ConfigError (shared with `swarm-adversary zombie`)."""
     for flag, value in (("--time-scale", args.time_scale), ("--lease", args.lease)):
         if not (math.isfinite(value) and value > 0):
             raise ConfigError(f"{flag} must be a positive number, got {value}")
