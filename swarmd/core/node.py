@@ -405,7 +405,12 @@ class Node:
     # ---- solving, the decision barrier, retries ------------------------------------------
 
     def _live_count(self) -> int:
-        return len(self.members - self.round.withdrawn)
+        """m_s for the roster-mode budget: live, non-excluded members (DESIGN §4.5).
+
+        Withdrawn drones still count. They are alive and (as far as we know) honest;
+        if they lowered f_s and T_s, liars who froze the commit set early could make
+        honest latecomers withdraw until the liars' reports alone met the threshold."""
+        return len(self.members)
 
     def _solve(self, now: float) -> None:
         p = self.params

@@ -350,6 +350,28 @@ def test_too_slow_a_flight_withdraws_as_unreachable() -> None:
     assert [w.reason for w in published(actions, Withdraw)] == ["unreachable"]
 
 
+def test_withdrawals_do_not_lower_the_roster_threshold() -> None:
+    # Roster mode, N = 5, m* = 2: f_s = 1 and T_s = 4 while all five are live. Drones 1
+    # and 2 withdraw; liars 3 and 4 report points on a fake circle through ours. Had
+    # the withdrawals counted, f_s = 0 and T_s = 3 = our report + the liars' two, and
+    # the exact circle through those three points would be followed.
+    node = make_node(fault_mode="roster")
+    measure(node, 10.0)
+    fake = ((100.0, 90.0), (60.0, 50.0))  # with ours, on a circle that is not step 0's
+    for i, sender in enumerate((1, 2)):
+        node.handle(rx(11.0 + 0.1 * i, Withdraw(hdr(sender), "no_fix")))
+    for sender, pos in zip((3, 4), fake, strict=True):
+        node.handle(rx(12.0, commit(sender, pos=pos)))
+    assert phase(node) is Phase.REVEAL
+    actions: list[ev.Action] = []
+    for sender, pos in zip((3, 4), fake, strict=True):
+        actions += node.handle(rx(13.0, reveal(sender, pos=pos)))
+    actions += node.handle(ev.Tick(node.next_deadline() or 20.0))
+    assert node.solved_with[1] == 4  # T_s of the whole live roster
+    assert not of_type(actions, ev.Decided)
+    assert [a.reason for a in published(actions, Abstain)] == ["not_enough_support"]
+
+
 def test_no_decision_holds_retries_then_aborts_after_max_retries() -> None:
     node = make_node()
     actions = run_until_terminal(node)
