@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarmd.core import events as ev
-from swarmd.core.geometry import Solution, solve
+from swarmd.core.geometry import FloatArray, Solution, solve
 from swarmd.core.messages import (
     NONCE_BYTES,
     Abstain,
@@ -53,7 +53,6 @@ from swarmd.core.messages import (
     Reveal,
     Withdraw,
     commitment_digest,
-    envelope_digest,
     phase_of,
 )
 from swarmd.core.messages import Phase as Kind
@@ -126,6 +125,8 @@ class Node:
     arrived: bool = False  # at this step's target
     solved_with: tuple[ev.Reports, int] = ((), 0)  # last solve's reports and threshold
     _out: list[ev.Action] = field(default_factory=list)
+    _members_key: tuple[frozenset[DroneId], int] | None = None
+    _members: frozenset[DroneId] = frozenset()
 
     # ---- public API -------------------------------------------------------------------
 
@@ -163,7 +164,11 @@ class Node:
     @property
     def members(self) -> frozenset[DroneId]:
         """Live, non-excluded roster members."""
-        return self.alive - frozenset(self.excluded)
+        # Asked several times per event; `excluded` only grows, so its size is its version.
+        key = (self.alive, len(self.excluded))
+        if self._members_key != key:
+            self._members_key, self._members = key, self.alive - frozenset(self.excluded)
+        return self._members
 
     # ---- event dispatch ---------------------------------------------------------------
 
@@ -283,13 +288,13 @@ class Node:
         h = msg.header
         if (h.step, h.attempt) != (self.round.step, self.round.attempt):
             return
-        for drone, digest in msg.seen:
+        for drone in self.round.seen_differently(msg.seen):
             if drone == self.me:
                 continue  # we know what we sent; nobody can forge our signature
-            ours = self.round.reveals.get(drone)
-            if ours and envelope_digest(ours[1]) != digest and drone not in self.round.notices_sent:
+            if drone not in self.round.notices_sent:
                 self.round.notices_sent.add(drone)
-                self._publish(Evidence(self._header(self.step), drone, (ours[1],)))
+                envelope = self.round.reveals[drone][1]
+                self._publish(Evidence(self._header(self.step), drone, (envelope,)))
 
     def _exclude(self, drone: DroneId, reason: str) -> None:
         if drone not in self.excluded and drone != self.me:
@@ -445,7 +450,7 @@ class Node:
     def _decide(self, result: Solution, ids: list[DroneId]) -> None:
         inliers = tuple(ids[i] for i in result.inliers)
         outliers = tuple(ids[i] for i in result.outliers)
-        seen = tuple((d, envelope_digest(self.round.reveals[d][1])) for d in ids if d != self.me)
+        seen = tuple((d, self.round.reveal_digest(d) or b"") for d in ids if d != self.me)
         waypoint = tuple(float(x) for x in result.waypoint)
         self.own_decision = Decide(self._header(self.step), waypoint, inliers, outliers, seen)
         self.decisions[self.me] = self.own_decision
@@ -461,8 +466,10 @@ class Node:
         late = now >= self.phase_since + self.params.decide_timeout_s
         own = self.own_decision
         if own is not None:
-            agreeing = len(self._agreeing(own.waypoint_enu_m))
-            if late or agreeing >= self.params.threshold_at(self.step, self._live_count()):
+            need = self.params.threshold_at(self.step, self._live_count())
+            if late or (
+                len(self.decisions) >= need and len(self._agreeing(own.waypoint_enu_m)) >= need
+            ):
                 self._move_on(now, own.waypoint_enu_m, own.inliers, own.outliers, adopted=False)
         elif late:
             if self.attempt >= self.params.max_retries:
@@ -470,15 +477,17 @@ class Node:
             else:
                 self._go(Phase.HOLD, now)
 
-    def _agreeing(self, waypoint: tuple[float, ...]) -> list[Decide]:
-        target = np.array(waypoint)
+    def _member_decisions(self) -> tuple[list[Decide], FloatArray]:
+        """Decisions from current members, and their waypoints as rows."""
         members = self.members
-        return [
-            d
-            for s, d in self.decisions.items()
-            if s in members
-            and np.linalg.norm(np.array(d.waypoint_enu_m) - target) <= self.params.match_m
-        ]
+        chosen = [d for s, d in self.decisions.items() if s in members]
+        rows = np.array([d.waypoint_enu_m for d in chosen], dtype=np.float64)
+        return chosen, rows.reshape(len(chosen), self.params.dim)
+
+    def _agreeing(self, waypoint: tuple[float, ...]) -> list[Decide]:
+        chosen, rows = self._member_decisions()
+        close = np.linalg.norm(rows - np.array(waypoint), axis=1) <= self.params.match_m
+        return [d for d, ok in zip(chosen, close, strict=True) if ok]
 
     def _try_adopt(self, now: float) -> None:
         """Follow a waypoint that more peers decided than liars could forge.
@@ -490,13 +499,15 @@ class Node:
         members = len(self.members)
         paper_bound = (members - self.params.dim - 1) // 2
         need = max(self.params.fault_budget_at(self.step, self._live_count()), paper_bound) + 1
-        best: list[Decide] = []
-        for decision in self.decisions.values():
-            group = self._agreeing(decision.waypoint_enu_m)
-            if len(group) > len(best):
-                best = group
-        if len(best) >= need:
-            median = np.median(np.array([d.waypoint_enu_m for d in best]), axis=0)
+        chosen, rows = self._member_decisions()
+        if len(chosen) < need:
+            return
+        # All pairs at once: decision i's group is every decision within match_m of it.
+        gaps = np.linalg.norm(rows[:, None, :] - rows[None, :, :], axis=2)
+        close = gaps <= self.params.match_m
+        best = int(np.argmax(close.sum(axis=1)))  # the first of the largest groups
+        if int(close[best].sum()) >= need:
+            median = np.median(rows[close[best]], axis=0)
             waypoint = tuple(float(x) for x in median)
             self._move_on(now, waypoint, (), (), adopted=True)
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarmd.core.geometry import FloatArray
-from swarmd.core.messages import DroneId, Header, Reveal, commitment_digest
+from swarmd.core.messages import DroneId, Header, Reveal, commitment_digest, envelope_digest
 
 
 @dataclass
@@ -28,6 +28,10 @@ class Round:
     reveals: dict[DroneId, tuple[tuple[float, ...], bytes]] = field(default_factory=dict)
     withdrawn: set[DroneId] = field(default_factory=set)
     notices_sent: set[DroneId] = field(default_factory=set)
+    # envelope_digest of each reveal envelope, computed once (Decide.seen is checked
+    # against it for every decision, so at n = 100 it would be 10^4 hashes a step).
+    reveal_digests: dict[DroneId, bytes] = field(default_factory=dict)
+    _digest_pairs: frozenset[tuple[DroneId, bytes | None]] | None = None
     # Reveals that overtook their own commitment on the network, until it arrives.
     early: dict[DroneId, tuple[Reveal, bytes]] = field(default_factory=dict)
 
@@ -52,7 +56,23 @@ class Round:
         elif self.frozen:
             return "late_reveal"
         self.reveals[sender] = (reveal.pos_enu_m, envelope)
+        self._digest_pairs = None
         return None
+
+    def reveal_digest(self, sender: DroneId) -> bytes | None:
+        """The digest of `sender`'s accepted reveal envelope (None: no reveal)."""
+        digest = self.reveal_digests.get(sender)
+        if digest is None and sender in self.reveals:
+            digest = self.reveal_digests[sender] = envelope_digest(self.reveals[sender][1])
+        return digest
+
+    def seen_differently(self, seen: tuple[tuple[DroneId, bytes], ...]) -> list[DroneId]:
+        """Drones whose reveal `seen` lists with another digest than the one we hold."""
+        if self._digest_pairs is None:
+            self._digest_pairs = frozenset((d, self.reveal_digest(d)) for d in self.reveals)
+        # One set difference in C instead of a Python loop per entry: every decision of
+        # every peer passes through here.
+        return sorted(d for d, _ in set(seen) - self._digest_pairs if d in self.reveals)
 
     def freeze(self, now: float) -> None:
         if self.frozen_at is None:
