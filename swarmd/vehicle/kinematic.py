@@ -64,6 +64,7 @@ class KinematicVehicle:
         self.velocity = np.zeros(spec.dim)
         self.target = self.true_pos.copy()
         self.arrived = True
+        self.resting = True  # on the target, still: nothing to integrate until goto()
         self.bias = self._draw_bias()
         self.emitters: dict[str, Emitter] = {}
         self.captured_at: dict[str, float] = {}  # spoofer id -> mission time of capture
@@ -87,13 +88,19 @@ class KinematicVehicle:
     def goto(self, target_enu_m: tuple[float, ...]) -> None:
         self.target = np.array(target_enu_m, dtype=np.float64)
         self.arrived = False
+        self.resting = False
         self.bias = self._draw_bias()
 
     def poll(self, now_s: float) -> list[VehicleEvent]:
         out: list[VehicleEvent] = []
         while self.t_s < now_s:
-            until = min(now_s, self.t_s + self.options.dt_s, self.next_fix_s)
-            self._integrate(until - self.t_s)
+            # Hovering on the target with no spoofer moving the believed position is
+            # most of a drone's time (measuring, consensus): jump to the next fix.
+            still = self.resting and not self.captured_at
+            step_s = math.inf if still else self.options.dt_s
+            until = min(now_s, self.t_s + step_s, self.next_fix_s)
+            if not still:
+                self._integrate(until - self.t_s)
             self.t_s = until
             self._update_capture()
             if not self.arrived and self._distance_to_target() <= self.spec.arrival_tolerance_m:
@@ -137,6 +144,7 @@ class KinematicVehicle:
             # to is the believed position, so the true position lands target - offset).
             self.true_pos = self.true_pos + to_target
             self.velocity = np.zeros_like(self.velocity)
+            self.resting = True
         else:
             self.true_pos = self.true_pos + step
 
@@ -175,6 +183,7 @@ class KinematicVehicle:
             e = self.emitters.get(emitter_id)
             if e is None or not e.covers(here):
                 del self.captured_at[emitter_id]  # out of range: real signals are back
+                self.resting = False  # the believed position jumps: steer again
         for e in self.emitters.values():
             fits = len(e.drift_enu_m_s) in (0, self.spec.dim)
             if (

@@ -124,6 +124,32 @@ def test_a_spoofer_pulls_the_drone_while_its_fixes_look_on_target() -> None:
     assert np.mean(last, axis=0) == pytest.approx((100.0, 0.0), abs=4 * SPEC.sigma_m)
 
 
+def test_a_hovering_drone_flies_back_once_a_spoofer_lets_go() -> None:
+    # A drone at rest on its target skips integration; the end of a capture must
+    # still wake it, or it would hover where the spoofer left it.
+    v = vehicle()
+    v.goto((100.0, 0.0))
+    run(v, 20.0)
+    assert v.resting
+    v.sense_rf(rf.Emitter("s1", "spoof", (100.0, 0.0), 500.0, True, (0.0, 2.0), 20.0), v.t_s)
+    run(v, v.t_s + 30.0)
+    assert v.true_position_enu_m == pytest.approx((100.0, -20.0), abs=1.5)
+    v.sense_rf(rf.Emitter("s1", "spoof", (100.0, 0.0), 500.0, False), v.t_s)
+    run(v, v.t_s + 30.0)
+    assert v.true_position_enu_m == pytest.approx((100.0, 0.0), abs=0.01) and v.resting
+
+
+def test_a_resting_drone_gives_the_same_fixes_as_an_integrating_one() -> None:
+    fast, slow = vehicle(), vehicle()
+    for v in (fast, slow):
+        v.goto((50.0, 0.0))
+    run(fast, 30.0)
+    run(slow, 30.0)
+    slow.resting = False  # force the integrator through the hover
+    tail_fast, tail_slow = run(fast, 40.0), run(slow, 40.0)
+    assert tail_fast == tail_slow and fast.true_position_enu_m == slow.true_position_enu_m
+
+
 def test_a_spoofer_offset_is_capped_and_ends_out_of_range() -> None:
     v = vehicle()
     spoof = rf.Emitter("s1", "spoof", (0.0, 0.0), 500.0, True, (3.0, 0.0), 10.0)
