@@ -12,8 +12,9 @@ For every N (d = 3, K = 5 waypoints, no zombies) it
      processes on the same bus code (`ZenohBus`, client mode, one router) publish one
      Reveal-sized message each at the same instant, `--rounds` times; the latency is
      from the last publication to every process holding all N - 1 messages;
-     A second fan-in sends real signed Reveals that every receiver decodes and
-     verifies (`swarmd.codec`), as a drone must: the crypto floor of one phase;
+     A second fan-in sends real Reveal frames (signed envelope + MAC tags) that every
+     receiver decodes and authenticates (`Decoder.decode_frame`), as a drone must: the
+     floor of one phase;
   3. samples every drone process's peak RSS (VmHWM), PSS and private dirty memory
      (/proc/<pid>/smaps_rollup) while it runs, and takes the launcher's start-up time
      from summary.json (invocation until every drone has logged `start`).
@@ -47,7 +48,7 @@ from launcher.local import Supervisor, endpoint, free_ports
 from swarmd import codec
 from swarmd.codec import Decoder
 from swarmd.core.messages import DroneId, Header, Phase, Reveal
-from swarmd.crypto import Signer
+from swarmd.crypto import MAC_BYTES, PairwiseMacs, Signer
 from swarmd.errors import PeerMisbehaved
 from swarmd.mission import load_manifest
 from swarmd.transport import keys
@@ -57,7 +58,7 @@ from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
 # picked so that the shortest protocol deadline (reveal and decide, 5 mission s)
 # stays several times above the measured processing time at that N on 2 cores.
 TIME_SCALES = {10: 10.0, 25: 5.0, 50: 4.0, 100: 2.0}
-PAYLOAD = bytes(137)  # the size of a signed 3-D Reveal envelope
+ENVELOPE_BYTES = 137  # a signed 3-D Reveal envelope; its frame adds MAC_BYTES per drone
 FANIN_PERIOD_S = {10: 0.5, 25: 0.5, 50: 1.0, 100: 2.0}
 # Peak resident set (what the target is about), and the proportional and private
 # shares: the pages of Python, numpy and zenoh are shared by every drone process.
@@ -193,8 +194,8 @@ def consensus_latencies(
         if f"/{Phase.REVEAL.name.lower()}/" not in key:
             continue
         try:
-            message = decoder.decode(payload)
-        except PeerMisbehaved:
+            message = decoder.decode(codec.unframe(payload, decoder.roster))
+        except (PeerMisbehaved, ValueError):
             continue
         if isinstance(message, Reveal):
             slot = (message.header.step, message.header.attempt)
@@ -300,7 +301,10 @@ def fanin_worker(args: argparse.Namespace) -> int:
     subs = [keys.all_messages(args.mission), keys.control(args.mission, "go")]
     bus = ZenohBus.open(config, args.mission, DroneId(me), subs, open_timeout_s=60)
     signers = [Signer.from_hex(hashlib.sha256(b"%d" % i).hexdigest()) for i in range(n)]
-    decoder = Decoder(args.mission, 3, [s.public_hex for s in signers], commit_reveal=True)
+    public = [s.public_hex for s in signers]
+    decoder = Decoder(args.mission, 3, public, commit_reveal=True)
+    macs = PairwiseMacs(signers[me], public, me, args.mission)
+    bare = bytes(ENVELOPE_BYTES + MAC_BYTES * n)  # as many bytes as a drone's Reveal frame
     pub: list[float | None] = [None] * rounds
     done: list[float | None] = [None] * rounds
     seen: list[set[str]] = [set() for _ in range(rounds)]
@@ -316,7 +320,7 @@ def fanin_worker(args: argparse.Namespace) -> int:
                     t0 = float(json.loads(payload))
                     continue
                 if args.verify:
-                    decoder.decode(payload)  # as a drone must, before it may count it
+                    decoder.decode_frame(payload, macs)  # as a drone must, to count it
                 r = int(key.split("/")[3])
                 seen[r].add(key)
                 if len(seen[r]) == n - 1 and done[r] is None:
@@ -326,7 +330,7 @@ def fanin_worker(args: argparse.Namespace) -> int:
             r = int((time.time() - t0) // period)
             if 0 <= r < rounds and pub[r] is None:
                 key = keys.message(args.mission, r, Phase.REVEAL, DroneId(me))
-                payload = _reveal(args.mission, r, me, signers[me]) if args.verify else PAYLOAD
+                payload = _reveal(args.mission, r, me, signers[me], macs) if args.verify else bare
                 pub[r] = time.time()
                 bus.publish(key, payload)
             if r >= rounds + 1 or all(d is not None for d in done):
@@ -337,9 +341,10 @@ def fanin_worker(args: argparse.Namespace) -> int:
     return 0
 
 
-def _reveal(mission: str, step: int, me: int, signer: Signer) -> bytes:
+def _reveal(mission: str, step: int, me: int, signer: Signer, macs: PairwiseMacs) -> bytes:
     header = Header(mission, step, 0, DroneId(me))
-    return codec.encode(Reveal(header, (1234.5, -678.25, 90.125), bytes(16)), signer)
+    reveal = Reveal(header, (1234.5, -678.25, 90.125), bytes(16))
+    return codec.frame(codec.encode(reveal, signer), macs)
 
 
 def _wait_for_text(path: Path, text: str, timeout_s: float = 30.0) -> None:

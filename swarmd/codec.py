@@ -32,6 +32,18 @@ struck. From step 6 on the sender has signed the bad body itself.
 
 The codec knows no "current step": the protocol core rejects stale and future steps.
 
+Frames: live traffic is authenticated by MACs, not signatures
+--------------------------------------------------------------
+On the bus every envelope travels as a *frame*: the envelope followed by one MAC_BYTES
+tag per roster member, in drone-id order (`swarmd.crypto.PairwiseMacs`; PBFT's
+authenticators). `Decoder.decode_frame` runs steps 1-4 above on the envelope, then
+checks the one tag meant for us instead of the signature (about 2 µs against 60), then
+step 6. The signature is still in every envelope and is verified (`decode`) wherever an
+envelope must convince a third party: the envelopes quoted inside an Evidence, and our
+own quotes before we publish them. A frame with a good tag and a bad signature can only
+come from its sender (the key is shared by sender and receiver alone), so accepting it
+lets a liar do nothing it could not do by signing its lie.
+
 Size caps: `MAX_ENVELOPE_BYTES` = 8704 for any envelope, checked before msgpack sees a byte,
 and `MAX_MESSAGE_BYTES` = 4096 for any envelope but an Evidence, checked as soon as the phase
 is known. The largest non-evidence message, a 3-D Decide for `MAX_DRONES` = 256 drones (every
@@ -68,7 +80,7 @@ from swarmd.codec_fields import (
     wire_body,
 )
 from swarmd.core.messages import NONCE_BYTES, DroneId, Evidence, Header, Message, Phase, phase_of
-from swarmd.crypto import SIGNATURE_BYTES, Signer, Verifier
+from swarmd.crypto import MAC_BYTES, SIGNATURE_BYTES, PairwiseMacs, Signer, Verifier
 from swarmd.errors import MissionError, PeerMisbehaved
 from swarmd.mission import Manifest
 
@@ -184,6 +196,20 @@ def encode(message: Message, signer: Signer) -> bytes:
     return envelope
 
 
+def frame(envelope: bytes, macs: PairwiseMacs) -> bytes:
+    """`envelope` as it goes on the bus: followed by its tag for every drone."""
+    return envelope + macs.tags(envelope)
+
+
+def unframe(frame: bytes, roster: int) -> bytes:
+    """The envelope inside a bus frame, unauthenticated (for observers with no MAC key;
+    `Decoder.decode` then verifies its signature). Raises ValueError if too short."""
+    tags_len = MAC_BYTES * roster
+    if len(frame) <= tags_len:
+        raise ValueError(f"a frame for {roster} drones is longer than {tags_len} bytes")
+    return frame[:-tags_len]
+
+
 class Decoder:
     """Strict decoding and verification of envelopes for one mission.
 
@@ -232,7 +258,37 @@ class Decoder:
         except Reject as err:
             raise PeerMisbehaved(envelope.header.sender, err.reason) from None
 
+    def decode_frame(self, frame: bytes, macs: PairwiseMacs) -> tuple[Message, bytes]:
+        """The message in a bus frame and its envelope, authenticated by our tag.
+
+        Raises PeerMisbehaved(sender, reason) and nothing else, whatever the bytes;
+        `sender` is None unless our tag verified. The signature is not checked here
+        (see "Frames" in the module docstring)."""
+        tags_len = MAC_BYTES * self._rules.roster
+        try:
+            if macs.roster != self._rules.roster or len(frame) <= tags_len:
+                reject(Reason.MALFORMED)
+            raw = frame[:-tags_len]
+            envelope, _ = self._parse(raw)
+            start = len(raw) + MAC_BYTES * macs.me
+            if not macs.check(raw, envelope.header.sender, frame[start : start + MAC_BYTES]):
+                reject(Reason.BAD_MAC)
+        except Reject as err:
+            raise PeerMisbehaved(None, err.reason) from None
+        try:
+            return _parse_body(envelope, self._rules), raw
+        except Reject as err:
+            raise PeerMisbehaved(envelope.header.sender, err.reason) from None
+
     def _authenticate(self, raw: bytes) -> _Envelope:
+        envelope, items = self._parse(raw)
+        verifier = self._verifiers[envelope.header.sender]
+        if not verifier.verify(envelope.signature, _pack(items[:7])):
+            reject(Reason.BAD_SIGNATURE)
+        return envelope
+
+    def _parse(self, raw: bytes) -> tuple[_Envelope, list[object]]:
+        """Steps 1-4: cap, msgpack, header, canonical form."""
         items = _unpack(raw)
         envelope = _parse_header(items, self.mission_id, self._rules.roster)
         _check_size(len(raw), envelope.phase)
@@ -240,10 +296,7 @@ class Decoder:
         items = cast(list[object], items)
         if _pack(items) != raw:
             reject(Reason.NON_CANONICAL)
-        verifier = self._verifiers[envelope.header.sender]
-        if not verifier.verify(envelope.signature, _pack(items[:7])):
-            reject(Reason.BAD_SIGNATURE)
-        return envelope
+        return envelope, items
 
 
 def _check_mission(mission_id: str, dim: int, drones: int) -> None:
@@ -336,7 +389,9 @@ __all__ = [
     "Decoder",
     "Reason",
     "encode",
+    "frame",
     "open_notice",
     "open_proof",
+    "unframe",
     "verify_equivocation",
 ]

@@ -48,6 +48,7 @@ class Reason(enum.StrEnum):
     UNKNOWN_SENDER = "unknown_sender"  # sender id outside the manifest roster
     NON_CANONICAL = "non_canonical"  # valid msgpack, but not the bytes `encode` writes
     BAD_SIGNATURE = "bad_signature"
+    BAD_MAC = "bad_mac"  # a frame whose tag for us is not the claimed sender's
     WRONG_TYPE = "wrong_type"  # e.g. a bool or float where an int belongs
     BAD_KEYS = "bad_keys"  # body keys missing, unknown, extra or out of order
     WRONG_DIMENSION = "wrong_dimension"

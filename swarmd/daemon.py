@@ -8,15 +8,16 @@ time, now = (monotonic() - t0) · time_scale, then in this order:
   1. membership: a change in `bus.alive()` becomes a `Membership` event;
   2. the vehicle: `poll(now)` gives `Arrived`/`Fix` events (stamped when they happened);
   3. the bus: every drained sample is routed by key. RF-environment samples go to the
-     vehicle; protocol envelopes are decoded (a rejection is fed as `Rejected`, so the
-     core counts it by reason), and the envelopes inside an Evidence are decoded too
-     and fed as `Received(relayed=True)`, as in `launcher.sim`; anything else is only
-     shown to the outgoing hook;
+     vehicle; protocol frames are decoded and authenticated by our MAC tag (a rejection
+     is fed as `Rejected`, so the core counts it by reason), and the envelopes inside an
+     Evidence are decoded with their signatures and fed as `Received(relayed=True)`, as
+     in `launcher.sim`; anything else is only shown to the outgoing hook;
   4. timers: delayed posts and wake-ups of the outgoing hook that fell due;
   5. a `Tick` once the core's next deadline has passed.
 
-Every action the core returns is carried out at once: `Publish` is signed and put on
-`keys.message(...)` (through the hook, if there is one), `FlyTo` goes to the vehicle,
+Every action the core returns is carried out at once: `Publish` is signed, framed with
+MAC tags (`swarmd.codec`, "Frames") and put on `keys.message(...)` (through the hook, if
+there is one; an Evidence only if every envelope it quotes verifies), `FlyTo` goes to the vehicle,
 the rest is logged. Then the loop sleeps in `bus.wait` until a sample arrives or the
 next thing falls due, never longer than MAX_WAIT_S, so a signal is seen promptly.
 
@@ -46,7 +47,7 @@ from swarmd import codec
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId, Evidence, Message, phase_of
 from swarmd.core.node import Node, Phase
-from swarmd.crypto import Signer
+from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.errors import PeerMisbehaved
 from swarmd.hooks import HookOutput, OutgoingHook, Post, WakeAfter
 from swarmd.mission import Clue, Manifest, protocol_params
@@ -114,6 +115,7 @@ class Daemon:
         self.node = Node(protocol_params(manifest), self.me, offsets, rng)
         self.signer = Signer.from_hex(clue.private_key)
         self.decoder = codec.Decoder.from_manifest(manifest)
+        self.macs = PairwiseMacs(self.signer, manifest.drone_keys, self.me, self.mission)
         self.roster = self.node.params.roster
         self._prefix_msg = keys.all_messages(self.mission).removesuffix("**")
         self._prefix_rf = keys.all_gnss_emitters(self.mission).removesuffix("*")
@@ -265,21 +267,26 @@ class Daemon:
             if self.outgoing is not None:
                 self.outgoing.observe(key, payload, None, now)
             return
-        message = self._decode(payload, now)
+        try:
+            message, envelope = self.decoder.decode_frame(payload, self.macs)
+        except PeerMisbehaved as err:
+            message, envelope = None, b""
+            self._feed(ev.Rejected(now, err.reason))
         if self.outgoing is not None:
             self.outgoing.observe(key, payload, message, now)
         if message is None:
             return
-        self._feed(ev.Received(now, message, payload))
+        self._feed(ev.Received(now, message, envelope))
         if isinstance(message, Evidence):
             for inner in message.envelopes:
-                quoted = self._decode(inner, now)
+                quoted = self._verified(inner, now)
                 if quoted is not None:
                     self._feed(ev.Received(now, quoted, inner, relayed=True))
 
-    def _decode(self, payload: bytes, now: float) -> Message | None:
+    def _verified(self, envelope: bytes, now: float) -> Message | None:
+        """A quoted envelope, signature and all (a relay proves nothing without it)."""
         try:
-            return self.decoder.decode(payload)
+            return self.decoder.decode(envelope)
         except PeerMisbehaved as err:
             self._feed(ev.Rejected(now, err.reason))
             return None
@@ -336,6 +343,8 @@ class Daemon:
             self.log.write("phase", now, step=shown[0], attempt=shown[1], phase=shown[2])
 
     def _publish(self, message: Message, now: float) -> None:
+        if isinstance(message, Evidence) and not self._quotes_hold(message, now):
+            return
         if self.outgoing is None:
             self._post(Post(message))
         else:
@@ -357,18 +366,32 @@ class Daemon:
             elif self.outgoing is not None:
                 self._schedule(self.outgoing.wake(self.node, now), now)
 
+    def _quotes_hold(self, evidence: Evidence, now: float) -> bool:
+        """Whether every envelope we quote verifies. We accepted them on a MAC, which
+        convinces only us: a liar that sent a good tag with a bad signature would make
+        our evidence fail at every peer, and peers blame whoever quotes such a thing."""
+        for quoted in evidence.envelopes:
+            try:
+                self.decoder.decode(quoted)
+            except PeerMisbehaved as err:
+                self.log.write(
+                    "evidence_withheld", now, accused=int(evidence.accused), reason=err.reason
+                )
+                return False
+        return True
+
     def _post(self, post: Post) -> None:
-        if isinstance(post.payload, bytes):
+        if isinstance(post.payload, bytes):  # a frame, verbatim (a replay, say)
             self.bus.publish(post.key or self._key_of(post.payload), post.payload)
             return
         h = post.payload.header
         key = post.key or keys.message(self.mission, h.step, phase_of(post.payload), h.sender)
-        self.bus.publish(key, codec.encode(post.payload, self.signer))
+        self.bus.publish(key, codec.frame(codec.encode(post.payload, self.signer), self.macs))
 
-    def _key_of(self, envelope: bytes) -> str:
+    def _key_of(self, frame: bytes) -> str:
         try:
-            m = self.decoder.decode(envelope)
-        except PeerMisbehaved:
+            m = self.decoder.decode(codec.unframe(frame, self.decoder.roster))
+        except (PeerMisbehaved, ValueError):
             return keys.raw_message(self.mission, self.node.step, self.me)
         return keys.message(self.mission, m.header.step, phase_of(m), m.header.sender)
 

@@ -59,6 +59,7 @@ EVENTS = frozenset(
         "finished",
         "membership",
         "exit",
+        "evidence_withheld",
     }
 )
 

@@ -18,8 +18,10 @@ import numpy as np
 import pytest
 
 from launcher.plan import PlannedMission, PlanRequest, plan_mission
-from swarmd.core.messages import DroneId, Message, Reveal
+from swarmd.codec import encode, frame
+from swarmd.core.messages import DroneId, Evidence, Header, Message, Reveal, Withdraw
 from swarmd.core.node import Node
+from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig, ExitStatus
 from swarmd.hooks import HookOutput, Post
 from swarmd.replay import EventLog, read_log, replay
@@ -277,6 +279,35 @@ def test_garbage_and_bad_rf_are_counted_by_reason_and_rf_reaches_the_vehicle(
     assert exit_["rejections"]["malformed"] == 1 and exit_["rejections"]["bad_rf"] == 1
     assert events(log_dir, 0, "withdrew")[0]["reason"] == "no_fix"
     assert events(log_dir, 0, "aborted")
+
+
+def test_a_signed_envelope_needs_its_senders_tag_and_a_bad_quote_is_not_published(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    daemons = [make_daemon(planned, network, i, log_dir) for i in range(5)]
+    mission, drone_keys = planned.manifest.mission_id, planned.manifest.drone_keys
+    insider = Signer.from_hex(planned.clues[1].private_key)
+    outsider = network.join(DroneId(99))
+    fly_until_started(daemons, network.clock)
+    # An outsider holding drone 1's signed envelope (but not its MAC keys) frames it
+    # with tags of its own: every receiver refuses it before the core sees it.
+    withdraw = encode(Withdraw(Header(mission, 0, 0, DroneId(1)), "no_fix"), insider)
+    forged = frame(withdraw, PairwiseMacs(Signer.generate(), drone_keys, 1, mission))
+    outsider.publish(keys.raw_message(mission, 0, DroneId(1)), forged)
+    # Drone 0's daemon is asked to quote an envelope whose signature does not verify
+    # (one it could only have accepted on a MAC): it must not publish that evidence.
+    broken = withdraw[:-1] + bytes([withdraw[-1] ^ 1])
+    daemons[0]._publish(Evidence(Header(mission, 0, 0, DroneId(0)), DroneId(1), (broken,)), 0.0)
+    outsider.up = False
+    done = fly(daemons, network.clock)
+    assert set(done.values()) == {ExitStatus(0, "finished")}
+    for i in range(5):
+        [exit_] = events(log_dir, i, "exit")
+        assert exit_["rejections"].get("bad_mac") == 1, i
+        assert "evidence" not in exit_["rejections"]
+    [withheld] = events(log_dir, 0, "evidence_withheld")
+    assert withheld["accused"] == 1 and withheld["reason"] == "bad_signature"
+    assert not any("/evidence/" in key for key, _ in network.buses[DroneId(0)].sent)
 
 
 def fly_until_started(daemons: list[Daemon], clock: FakeClock) -> None:
