@@ -48,7 +48,7 @@ Size caps: `MAX_ENVELOPE_BYTES` = 8704 for any envelope, checked before msgpack 
 and `MAX_MESSAGE_BYTES` = 4096 for any envelope but an Evidence, checked as soon as the phase
 is known. The largest non-evidence message, a 3-D Decide for `MAX_DRONES` = 256 drones (every
 id an inlier or outlier and in `seen`, a 64-byte mission id, counters at their maximum), is
-3,777 bytes; an Evidence carrying two 4096-byte envelopes is 8,352 bytes (both asserted in the
+2,751 bytes; an Evidence carrying two 4096-byte envelopes is 8,352 bytes (both asserted in the
 tests). Keeping every other message under the inner cap means that anything a drone can get
 accepted can also be quoted back as evidence against it.
 """

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import enum
 import math
+import struct
 from collections.abc import Callable, Container, Sequence
 from dataclasses import dataclass
 from operator import index
@@ -35,6 +36,8 @@ MAX_MESSAGE_BYTES = 4096  # any envelope but an Evidence (see swarmd.codec)
 MAX_TEXT_BYTES = 64  # mission ids and withdraw/abstain reasons
 MAX_COUNTER = 2**32 - 1  # steps and attempts; far above any mission, far below int64
 MAX_COORD_M = 1e7  # |ENU coordinate|; beyond this a point is nonsense and squares overflow
+SEEN_ENTRY_BYTES = 1 + SEEN_DIGEST_BYTES  # Decide.seen on the wire: (id byte, digest) each
+_SEEN_ENTRY = struct.Struct(f"B{SEEN_DIGEST_BYTES}s")
 
 
 class Reason(enum.StrEnum):
@@ -137,35 +140,26 @@ class Rules:
         return DroneId(int_in(value, 0, self.roster - 1))
 
     def drones(self, value: object) -> tuple[DroneId, ...]:
-        # Whole-list checks rather than `drone` per item: a Decide carries two id lists
-        # and this keeps decoding one cheap next to the signature check.
-        ids = self._ids(as_list(value))
-        distinct(ids)
-        return ids
+        return cast(tuple[DroneId, ...], tuple(self._id_bytes(value)))
 
     def seen(self, value: object) -> tuple[tuple[DroneId, bytes], ...]:
-        pairs = as_list(value)
-        if any(type(p) is not list for p in pairs):
+        if type(value) is not bytes:
             reject(Reason.WRONG_TYPE)
-        lists = cast(list[list[object]], pairs)
-        if any(len(p) != 2 for p in lists):
+        if len(value) % SEEN_ENTRY_BYTES:
             reject(Reason.BAD_FIELD)
-        ids = self._ids([p[0] for p in lists])
-        distinct(ids)
-        digests = [p[1] for p in lists]
-        if any(type(d) is not bytes for d in digests):
-            reject(Reason.WRONG_TYPE)
-        if any(len(cast(bytes, d)) != SEEN_DIGEST_BYTES for d in digests):
-            reject(Reason.BAD_FIELD)
-        return tuple(zip(ids, cast(list[bytes], digests), strict=True))
+        self._id_bytes(value[::SEEN_ENTRY_BYTES])
+        return cast(tuple[tuple[DroneId, bytes], ...], tuple(_SEEN_ENTRY.iter_unpack(value)))
 
-    def _ids(self, values: list[object]) -> tuple[DroneId, ...]:
-        if any(type(x) is not int for x in values):
+    def _id_bytes(self, value: object) -> bytes:
+        # Id lists travel as bin, one byte per id (MAX_DRONES = 256): every check below
+        # runs in C. A Decide at n = 100 carries three such lists, and as msgpack arrays of
+        # ints and pairs its checks cost more than the MAC and the rest of the decode.
+        if type(value) is not bytes:
             reject(Reason.WRONG_TYPE)
-        ints = cast(list[int], values)
-        if ints and not (min(ints) >= 0 and max(ints) < self.roster):
+        if value and max(value) >= self.roster:
             reject(Reason.BAD_FIELD)
-        return cast(tuple[DroneId, ...], tuple(ints))
+        distinct(value)
+        return value
 
 
 # What `encode` can check without a manifest: any supported dimension, the largest roster.
@@ -238,16 +232,24 @@ def wire_body(message: Message) -> Body:
         case Withdraw() | Abstain():
             return {"r": message.reason}
         case Decide():
+            seen = b"".join(_ids([d]) + bytes(digest) for d, digest in message.seen)
             return {
                 "q": _floats(message.waypoint_enu_m),
-                "i": [index(d) for d in message.inliers],
-                "o": [index(d) for d in message.outliers],
-                "s": [[index(d), bytes(digest)] for d, digest in message.seen],
+                "i": _ids(message.inliers),
+                "o": _ids(message.outliers),
+                "s": seen,
             }
         case Evidence():
             return {"a": index(message.accused), "e": [bytes(e) for e in message.envelopes]}
         case _:
             assert_never(message)
+
+
+def _ids(ids: Sequence[int]) -> bytes:
+    values = [index(d) for d in ids]
+    if not all(0 <= d < MAX_DRONES for d in values):
+        raise ValueError(f"cannot encode a drone id outside 0 .. {MAX_DRONES - 1}")
+    return bytes(values)
 
 
 def _floats(vector: Sequence[float]) -> list[float]:

@@ -105,7 +105,7 @@ def test_size_caps_fit_a_256_drone_decide_and_evidence_of_two() -> None:
     keys = [s.public_hex for s in SIGNERS]
     big = Decoder("m" * 64, 3, keys, commit_reveal=True)
     decide, raw = _largest_decide()
-    assert len(raw) == 3777 <= MAX_MESSAGE_BYTES
+    assert len(raw) == 2751 <= MAX_MESSAGE_BYTES
     assert big.decode(raw) == decide
     twin = encode(replace(decide, inliers=decide.inliers[1:]), SIGNERS[MAX_DRONES - 1])
     evidence = Evidence(

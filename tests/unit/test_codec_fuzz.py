@@ -101,7 +101,11 @@ wire_values = st.recursive(
     ),
     max_leaves=12,
 )
-ids = st.lists(st.integers(0, N - 1), unique=True, max_size=N) | st.lists(st.integers(-1, N))
+ids = (
+    st.lists(st.integers(0, N - 1), unique=True, max_size=N).map(bytes)
+    | st.binary(max_size=N + 2)
+    | st.lists(st.integers(-1, N))
+)
 vectors = st.lists(st.floats(-1e7, 1e7, allow_nan=False), min_size=3, max_size=3) | st.lists(
     st.floats() | st.integers(-2, 2), min_size=2, max_size=4
 )
@@ -114,7 +118,10 @@ plausible: dict[str, st.SearchStrategy[object]] = {
     "q": vectors,
     "i": ids,
     "o": ids,
-    "s": st.lists(st.tuples(st.integers(-1, N), digests).map(list), max_size=8),
+    "s": st.lists(st.tuples(st.integers(0, N), digests), max_size=8).map(
+        lambda entries: b"".join(bytes([i]) + d for i, d in entries)
+    )
+    | st.binary(max_size=40),
     "a": st.integers(0, N - 1) | st.integers(-1, N) | st.booleans(),
     "e": st.lists(st.sampled_from(ENVELOPES) | st.binary(max_size=20), max_size=3),
 }
