@@ -50,6 +50,12 @@ REMOVAL_CONFIRM_S = 0.2  # wall: a token must stay gone this long to count as a 
 MODES = ("client", "peer", "router")
 # Reconnect to a restarted router quickly (zenoh's default starts at 1 s, up to 4 s).
 RECONNECT_RETRY = "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}"
+# A protocol phase is a burst: every drone's message to every drone at once, ~100 kB per
+# link at N = 100. zenoh's default data queue (2 batches) drops whatever does not fit
+# after waiting 1 ms, and a receiver busy on a loaded core falls that far behind: at
+# N = 100 a third of the authenticated fan-in rounds lost messages. Queue more, wait longer.
+TX_DATA_QUEUE_BATCHES = 16
+WAIT_BEFORE_DROP_US = 50_000
 
 
 def zenoh_config(
@@ -81,6 +87,8 @@ def zenoh_config(
         "mode": mode,
         "transport/link/tx/lease": round(lease_s * 1000),
         "connect/retry": RECONNECT_RETRY,
+        "transport/link/tx/queue/size/data": TX_DATA_QUEUE_BATCHES,
+        "transport/link/tx/queue/congestion_control/drop/wait_before_drop": WAIT_BEFORE_DROP_US,
     }
     if connect:
         ours["connect/endpoints"] = list(connect)
