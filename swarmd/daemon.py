@@ -17,8 +17,8 @@ time, now = (monotonic() - t0) · time_scale, then in this order:
 
 Every action the core returns is carried out at once: `Publish` is signed, framed with
 MAC tags (`swarmd.codec`, "Frames") and put on `keys.message(...)` (through the hook, if
-there is one; an Evidence only if every envelope it quotes verifies), `FlyTo` goes to the vehicle,
-the rest is logged. Then the loop sleeps in `bus.wait` until a sample arrives or the
+there is one; an Evidence only if every envelope it quotes verifies), `FlyTo` goes to
+the vehicle, the rest is logged. Then the loop sleeps in `bus.wait` until a sample arrives or the
 next thing falls due, never longer than MAX_WAIT_S, so a signal is seen promptly.
 
 Before the mission starts the daemon waits (wall seconds) until every roster
