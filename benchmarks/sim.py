@@ -29,26 +29,23 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import datetime
 import functools
 import json
 import math
 import os
-import platform
 import resource
 import statistics
-import subprocess
 import sys
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 from typing import Any
 from unittest import mock
 
 import swarmd.core.node as node_module
 from launcher.plan import PlannedMission, PlanRequest, plan_mission
+from launcher.provenance import code_state, machine
 from launcher.sim import SimConfig, simulate
 from launcher.sim_cli import sim_summary
 from swarmd.core.geometry import solve
@@ -325,32 +322,6 @@ def plans_used(effort: Effort) -> list[Json]:
             }
         )
     return out
-
-
-def code_state() -> Json:
-    """The commit measured, and which protocol-side files differed from it."""
-    root = Path(__file__).resolve().parents[1]
-
-    def git(*args: str) -> str | None:
-        try:
-            done = subprocess.run(
-                ["git", *args], cwd=root, capture_output=True, text=True, check=True
-            )
-        except (OSError, subprocess.CalledProcessError):
-            return None
-        return done.stdout.strip()
-
-    dirty = git("status", "--porcelain", "--", "swarmd", "launcher", "adversary")
-    return {"commit": git("rev-parse", "HEAD"), "uncommitted": dirty.splitlines() if dirty else []}
-
-
-def machine() -> Json:
-    return {
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "cpus": os.cpu_count(),
-        "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
-    }
 
 
 def run_benchmark(effort: Effort, workers: int, quick: bool, loss_sweep: bool) -> Json:

@@ -19,11 +19,8 @@ and `plan` (`plan_mission` + `write_mission` at n = 101, K = 20).
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -32,7 +29,6 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +37,7 @@ from skimage.measure import CircleModel, ransac
 
 from adversary.attacks import aim_collusion
 from launcher.plan import PlannedMission, PlanRequest, plan_mission, write_mission
+from launcher.provenance import code_state, machine
 from swarmd.core.geometry import DEFAULT_CONFIDENCE, FloatArray, Solution, solve
 
 SIZES, DIMS, PAPER_SIZES = (7, 21, 51, 101), (2, 3), (21, 51)
@@ -473,34 +470,6 @@ def jobs_for(effort: Effort, seed: int) -> list[MissionJob]:
     ]
 
 
-def code_state() -> Json:
-    """The commit measured, and which solver-side files differed from it."""
-    root = Path(__file__).resolve().parents[1]
-
-    def git(*args: str) -> str | None:
-        try:
-            done = subprocess.run(
-                ["git", *args], cwd=root, capture_output=True, text=True, check=True
-            )
-        except (OSError, subprocess.CalledProcessError):
-            return None
-        return done.stdout.strip()
-
-    dirty = git("status", "--porcelain", "--", "swarmd", "launcher", "adversary")
-    return {"commit": git("rev-parse", "HEAD"), "uncommitted": dirty.splitlines() if dirty else []}
-
-
-def machine() -> Json:
-    return {
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "scikit_image": version("scikit-image"),
-        "platform": platform.platform(),
-        "cpus": os.cpu_count(),
-        "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
-    }
-
-
 def run_benchmark(effort: Effort, seed: int, workers: int, quick: bool) -> Json:
     started, code = time.perf_counter(), code_state()  # the code imported now is measured
     built = build_all(jobs_for(effort, seed), workers)
@@ -520,7 +489,7 @@ def run_benchmark(effort: Effort, seed: int, workers: int, quick: bool) -> Json:
     load["end"] = os.getloadavg()[0]
     return {
         "benchmark": "solver",
-        "machine": {**machine(), "load_average_1m": load},
+        "machine": {**machine("numpy", "scikit-image"), "load_average_1m": load},
         "code": code,
         "config": config(effort, seed, workers, quick),
         "targets": targets(cells, ratios, plans),

@@ -27,10 +27,8 @@ import argparse
 import contextlib
 import datetime
 import hashlib
-import importlib.metadata
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -45,6 +43,7 @@ import zenoh
 
 from launcher import cli
 from launcher.local import Supervisor, endpoint, free_ports
+from launcher.provenance import code_state, machine
 from swarmd import codec
 from swarmd.codec import Decoder
 from swarmd.core.messages import DroneId, Header, Phase, Reveal
@@ -82,7 +81,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         for n in sizes:
             results.append(measure(n, waypoints, rounds, Path(work)))
             print(json.dumps(results[-1]), file=sys.stderr)  # progress: one line per N
-    json.dump({"date": _today(), "machine": machine(), "runs": results}, sys.stdout, indent=1)
+    document = {"date": _today(), "machine": machine("eclipse-zenoh"), "code": code_state()}
+    json.dump(document | {"runs": results}, sys.stdout, indent=1)
     print()
     return 0
 
@@ -377,26 +377,6 @@ def _percentiles(samples_ms: list[float]) -> dict[str, Any]:
 
 def _round(value: float) -> float:
     return round(value, 1)
-
-
-def machine() -> dict[str, Any]:
-    model = next(
-        (
-            line.split(":", 1)[1].strip()
-            for line in Path("/proc/cpuinfo").read_text().splitlines()
-            if line.startswith("model name")
-        ),
-        platform.processor(),
-    )
-    mem_kib = int(Path("/proc/meminfo").read_text().split()[1])
-    return {
-        "cpus": os.cpu_count(),
-        "cpu_model": model,
-        "memory_gib": round(mem_kib / 2**20, 1),
-        "python": platform.python_version(),
-        "zenoh": importlib.metadata.version("eclipse-zenoh"),
-        "kernel": platform.release(),
-    }
 
 
 def _today() -> str:
