@@ -19,6 +19,10 @@ from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
 from swarmd.mission import Manifest, Truth
 
+# Reasons the core drops honest traffic too: a message that arrives after its step or
+# window closed, or a copy seen twice. Counted, but shown apart from real refusals.
+ROUTINE_DROPS = frozenset({"stale_step", "duplicate", "late_commit", "late_reveal"})
+
 
 @dataclass(frozen=True)
 class DroneRecord:
@@ -131,8 +135,12 @@ def print_table(summary: dict[str, Any], console: Console) -> None:
             ",".join(f"{d}({r})" for d, r in step["exclusions"]) or "-",
         )
     console.print(table)
-    rejected = ", ".join(f"{k}={v}" for k, v in summary["rejections"].items()) or "none"
-    console.print(f"rejected messages: {rejected}")
+    counts: dict[str, int] = summary["rejections"]
+    routine = {k: v for k, v in counts.items() if k in ROUTINE_DROPS}
+    refused = {k: v for k, v in counts.items() if k not in ROUTINE_DROPS}
+    if routine:
+        console.print(f"dropped as late or repeated (normal traffic): {_counts(routine)}")
+    console.print(f"refused messages: {_counts(refused) or 'none'}")
     verdict = (
         "[green]SUCCESS[/]" if summary["success"] else f"[red]FAILED ({summary['outcome']})[/]"
     )
@@ -142,6 +150,10 @@ def print_table(summary: dict[str, Any], console: Console) -> None:
         f"{verdict}: {finished} honest drones finished, "
         f"{summary['wrong_decisions']} wrong decisions (error bound {bound})"
     )
+
+
+def _counts(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k}={v}" for k, v in counts.items())
 
 
 def _metres(value: float | None) -> str:

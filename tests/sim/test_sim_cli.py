@@ -89,7 +89,7 @@ def test_the_table_is_printed_without_json(
 ) -> None:
     assert main(["sim", str(mission_dir), "--seed", "1"]) == 0
     out = capsys.readouterr().out
-    assert "SUCCESS" in out and "summary.json" in out and "rejected messages" in out
+    assert "SUCCESS" in out and "summary.json" in out and "refused messages" in out
 
 
 def test_an_equivocator_shows_in_the_exclusions(mission_dir: Path) -> None:

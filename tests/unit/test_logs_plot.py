@@ -11,11 +11,12 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from rich.console import Console
 
 from launcher import plot
 from launcher.logs import DroneLog, LogTail, read_log
 from launcher.plan import PlanRequest, plan_mission
-from launcher.report import summarize
+from launcher.report import print_table, summarize
 from launcher.sim import SimConfig, simulate
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
@@ -169,3 +170,24 @@ def test_plot_from_logs_leaves_out_liars_and_lost_drones(
     assert sorted(d for d, _ in picture.reports[0]) == [0, 1, 2]
     path = plot.render(picture, tmp_path / "mission.png")
     assert path.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_the_table_shows_routine_drops_apart_from_refusals() -> None:
+    summary = {
+        "mission_id": "m",
+        "steps": [],
+        "honest_total": 0,
+        "honest_finished": 0,
+        "success": True,
+        "outcome": "success",
+        "wrong_decisions": 0,
+        "error_bound_m": 1.0,
+        "rejections": {"bad_mac": 2, "duplicate": 3, "stale_step": 41},
+    }
+    console = Console(record=True, width=200)
+    print_table(summary, console)
+    text = console.export_text()
+    assert "dropped as late or repeated (normal traffic): duplicate=3, stale_step=41" in text
+    assert "refused messages: bad_mac=2" in text
+    print_table(summary | {"rejections": {"stale_step": 1}}, console)
+    assert "refused messages: none" in console.export_text()
