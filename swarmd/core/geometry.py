@@ -143,7 +143,14 @@ def solve(
     points, unit = _validated(points_m, direction, tolerance_m, threshold)
     if threshold > len(points):
         return NoDecision(NoDecisionReason.NOT_ENOUGH_SUPPORT, 0, "none", 0)
-    search = _Search(points, unit, tolerance_m, threshold, ambiguity_m or 4.0 * tolerance_m)
+    search = _Search(
+        points,
+        unit,
+        tolerance_m,
+        threshold,
+        ambiguity_m or 4.0 * tolerance_m,
+        max_outliers=max_outliers,
+    )
     if math.comb(len(points), points.shape[1] + 1) <= exhaustive_limit:
         result = search.exhaustive()
     else:
@@ -174,12 +181,20 @@ class _Search:
     """One solve: the points, the rules, and what the search has met so far."""
 
     def __init__(
-        self, points: FloatArray, unit: FloatArray, tol: float, threshold: int, ambiguity_m: float
+        self,
+        points: FloatArray,
+        unit: FloatArray,
+        tol: float,
+        threshold: int,
+        ambiguity_m: float,
+        *,
+        max_outliers: int | None = None,
     ) -> None:
         # Work relative to the centroid: keeps squared distances well conditioned.
         self.origin = points.mean(axis=0)
         self.points, self.unit, self.tol = points - self.origin, unit, tol
         self.threshold, self.ambiguity_m = threshold, ambiguity_m
+        self.max_outliers = max_outliers
         self.best_support = 0
         self.any_well_posed = False
 
@@ -197,6 +212,7 @@ class _Search:
         trials = ransac_trials(m, self.threshold, dim, confidence)
         budget = max(MIN_RANSAC_TRIALS, math.ceil(trials / distinct))
         done, batch, seen = 0, MIN_RANSAC_TRIALS, np.zeros((0, m), dtype=bool)
+        best: Solution | None = None
         while done < budget:
             size = min(batch, budget - done)
             fresh = self._candidate_masks(rng.integers(0, m, size=(size, dim + 1)))
@@ -205,9 +221,13 @@ class _Search:
             seen = np.vstack([seen, fresh])
             done, batch = done + size, batch * 2
             result = self._settle(fresh, seen, "ransac", done)
-            if isinstance(result, Solution) or result.reason == NoDecisionReason.AMBIGUOUS:
+            if isinstance(result, Solution):
+                if self._within_budget(len(result.outliers)):
+                    return result
+                best = result  # more outliers than the budget: a later batch may do better
+            elif result.reason == NoDecisionReason.AMBIGUOUS:
                 return result
-        return self._no_decision("ransac", done)
+        return best if best is not None else self._no_decision("ransac", done)
 
     def _everyone(self) -> BoolArray:
         """The candidate 'all reports agree': the exact spheres through d + 1 noisy
@@ -236,13 +256,25 @@ class _Search:
         return np.asarray(masks[keep[worth_refit]])
 
     def _settle(self, fresh: BoolArray, seen: BoolArray, method: str, trials: int) -> SolveResult:
-        """Accept the first fresh candidate that survives refit, unless a far rival
-        among all candidates seen does too.
+        """Accept the first fresh candidate that survives refit with no more outliers
+        than the budget (failing that, the survivor with the most inliers), unless a far
+        rival among all candidates seen survives too.
 
         Only rivals whose quick algebraic waypoint is far from the accepted one are
-        refitted, so an unattacked solve refits about once.
+        refitted, so an unattacked solve refits about once. Which candidate is accepted
+        does not matter for safety: any far survivor makes the solve ambiguous.
         """
-        accepted = next((a for a in map(self._refit, fresh) if a is not None), None)
+        accepted: _Accepted | None = None
+        for candidate in map(self._refit, fresh):
+            if candidate is None:
+                continue
+            if self._within_budget(int((~candidate.mask).sum())):
+                accepted = candidate
+                break
+            # An exact fit through d + 1 noisy reports can settle on a subset and leave an
+            # honest report just outside; the all-reports candidate may still keep it.
+            if accepted is None or candidate.mask.sum() > accepted.mask.sum():
+                accepted = candidate
         if accepted is None:
             return self._no_decision(method, trials)
         quick = batched_kasa_waypoints(self.points, seen, self.unit)
@@ -271,6 +303,9 @@ class _Search:
             if settled:
                 break
         return accepted
+
+    def _within_budget(self, outliers: int) -> bool:
+        return self.max_outliers is None or outliers <= self.max_outliers
 
     def _far(self, a: FloatArray, b: FloatArray) -> bool:
         return not bool(np.linalg.norm(a - b) <= self.ambiguity_m)  # NaN counts as far

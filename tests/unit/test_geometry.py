@@ -193,3 +193,25 @@ def test_ransac_decides_when_every_report_must_be_an_inlier() -> None:
             pts, unit([0, 0, 1]), tolerance_m=6.0, threshold=71, rng=np.random.default_rng(seed)
         )
         assert isinstance(result, Solution), (seed, result)
+
+
+def test_a_subset_fit_with_an_outlier_does_not_hide_a_fit_of_everyone() -> None:
+    # Five honest noisy 2-D reports (from a real swarm run, f = 0): the exact circle
+    # through three of them, refitted, leaves one report 6+ m out, while the
+    # least-squares circle of all five keeps every report within 3.5 m. The solver
+    # used to accept the first and then refuse it as having too many outliers.
+    points = np.array(
+        [
+            [159.06868454657285, -46.86386513944893],
+            [220.8089959954501, 68.02957088047052],
+            [32.20370645444323, -21.844784907983733],
+            [23.02935925872051, 110.3864932285605],
+            [138.07554534216163, 164.92106645970824],
+        ]
+    )
+    direction = np.array([-0.0748536998556823, 0.9971945264680886])
+    result = solve(points, direction, tolerance_m=6.0, threshold=3, max_outliers=0)
+    assert isinstance(result, Solution)
+    assert result.inliers == (0, 1, 2, 3, 4) and result.outliers == ()
+    truth = np.array([106.31811369373642, 162.999631746362])
+    assert float(np.linalg.norm(result.waypoint - truth)) < 2.0
