@@ -204,10 +204,16 @@ def frame(envelope: bytes, macs: PairwiseMacs) -> bytes:
 def unframe(frame: bytes, roster: int) -> bytes:
     """The envelope inside a bus frame, unauthenticated (for observers with no MAC key;
     `Decoder.decode` then verifies its signature). Raises ValueError if too short."""
+    envelope = _envelope_of(frame, roster)
+    if envelope is None:
+        raise ValueError(f"a frame for {roster} drones is longer than {MAC_BYTES * roster} bytes")
+    return envelope
+
+
+def _envelope_of(frame: bytes, roster: int) -> bytes | None:
+    """`frame` without its `roster` tags; None if it is no longer than the tags."""
     tags_len = MAC_BYTES * roster
-    if len(frame) <= tags_len:
-        raise ValueError(f"a frame for {roster} drones is longer than {tags_len} bytes")
-    return frame[:-tags_len]
+    return frame[:-tags_len] if len(frame) > tags_len else None
 
 
 class Decoder:
@@ -264,11 +270,10 @@ class Decoder:
         Raises PeerMisbehaved(sender, reason) and nothing else, whatever the bytes;
         `sender` is None unless our tag verified. The signature is not checked here
         (see "Frames" in the module docstring)."""
-        tags_len = MAC_BYTES * self._rules.roster
         try:
-            if macs.roster != self._rules.roster or len(frame) <= tags_len:
+            raw = _envelope_of(frame, self._rules.roster)
+            if macs.roster != self._rules.roster or raw is None:
                 reject(Reason.MALFORMED)
-            raw = frame[:-tags_len]
             envelope, _ = self._parse(raw)
             start = len(raw) + MAC_BYTES * macs.me
             if not macs.check(raw, envelope.header.sender, frame[start : start + MAC_BYTES]):

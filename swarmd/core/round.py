@@ -31,7 +31,9 @@ class Round:
     # envelope_digest of each reveal envelope, computed once (Decide.seen is checked
     # against it for every decision, so at n = 100 it would be 10^4 hashes a step).
     reveal_digests: dict[DroneId, bytes] = field(default_factory=dict)
-    _digest_pairs: frozenset[tuple[DroneId, bytes | None]] | None = None
+    # (how many reveals it covers, their (id, digest) pairs): reveals only grow within a
+    # round, so the count says whether the pairs are current.
+    _digest_pairs: tuple[int, frozenset[tuple[DroneId, bytes | None]]] = (0, frozenset())
     # Reveals that overtook their own commitment on the network, until it arrives.
     early: dict[DroneId, tuple[Reveal, bytes]] = field(default_factory=dict)
 
@@ -56,7 +58,6 @@ class Round:
         elif self.frozen:
             return "late_reveal"
         self.reveals[sender] = (reveal.pos_enu_m, envelope)
-        self._digest_pairs = None
         return None
 
     def reveal_digest(self, sender: DroneId) -> bytes | None:
@@ -68,11 +69,12 @@ class Round:
 
     def seen_differently(self, seen: tuple[tuple[DroneId, bytes], ...]) -> list[DroneId]:
         """Drones whose reveal `seen` lists with another digest than the one we hold."""
-        if self._digest_pairs is None:
-            self._digest_pairs = frozenset((d, self.reveal_digest(d)) for d in self.reveals)
+        if self._digest_pairs[0] != len(self.reveals):
+            pairs = frozenset((d, self.reveal_digest(d)) for d in self.reveals)
+            self._digest_pairs = (len(self.reveals), pairs)
         # One set difference in C instead of a Python loop per entry: every decision of
         # every peer passes through here.
-        return sorted(d for d, _ in set(seen) - self._digest_pairs if d in self.reveals)
+        return sorted(d for d, _ in set(seen) - self._digest_pairs[1] if d in self.reveals)
 
     def freeze(self, now: float) -> None:
         if self.frozen_at is None:
