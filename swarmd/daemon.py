@@ -8,10 +8,13 @@ time, now = (monotonic() - t0) · time_scale, then in this order:
   1. membership: a change in `bus.alive()` becomes a `Membership` event;
   2. the vehicle: `poll(now)` gives `Arrived`/`Fix` events (stamped when they happened);
   3. the bus: every drained sample is routed by key. RF-environment samples go to the
-     vehicle; protocol frames are decoded and authenticated by our MAC tag (a rejection
-     is fed as `Rejected`, so the core counts it by reason), and the envelopes inside an
-     Evidence are decoded with their signatures and fed as `Received(relayed=True)`, as
-     in `launcher.sim`; anything else is only shown to the outgoing hook;
+     vehicle; protocol frames for a step the core has finished are dropped by key
+     (counted `stale_step`; evidence excepted), the rest are decoded and authenticated
+     by our MAC tag (a rejection is fed as `Rejected`, so the core counts it by
+     reason), and the envelopes inside an Evidence are decoded with their signatures
+     and fed as `Received(relayed=True)`, as in `launcher.sim`; anything else is only
+     shown to the outgoing hook. The whole drain goes to the core in one
+     `Node.handle_all`, which checks its phase conditions once, not per message;
   4. timers: delayed posts and wake-ups of the outgoing hook that fell due;
   5. a `Tick` once the core's next deadline has passed.
 
@@ -46,6 +49,7 @@ import numpy as np
 from swarmd import codec
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId, Evidence, Message, phase_of
+from swarmd.core.messages import Phase as Kind
 from swarmd.core.node import Node, Phase
 from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.errors import PeerMisbehaved
@@ -60,6 +64,7 @@ from swarmd.vehicle.base import Vehicle
 EXIT_FINISHED = 0
 EXIT_ABORTED = 1
 EXIT_CRASHED = 70  # EX_SOFTWARE: our own bug; the traceback is on stderr
+_EVIDENCE = Kind.EVIDENCE.name.lower()  # its key segment (keys.message)
 MAX_WAIT_S = 0.05  # wall: the longest the loop sleeps, so signals are seen promptly
 
 
@@ -178,8 +183,7 @@ class Daemon:
         self._check_membership(now)
         for event in self.vehicle.poll(now):
             self._feed(event)
-        for key, payload in self.bus.drain():
-            self._receive(key, payload, now)
+        self._receive_all(self.bus.drain(), now)
         self._fire_timers(now)
         deadline = self.node.next_deadline()
         if deadline is not None and now >= deadline:
@@ -226,8 +230,7 @@ class Daemon:
         self._apply(self.node.start(0.0), 0.0)
         self._check_membership(0.0)
         early, self._early = self._early, []
-        for key, payload in early:
-            self._receive(key, payload, 0.0)
+        self._receive_all(early, 0.0)
 
     def _check_end(self, wall: float) -> None:
         if self.node.phase is Phase.DONE:
@@ -256,40 +259,57 @@ class Daemon:
             self.log.write("membership", now, alive=sorted(int(d) for d in alive))
             self._feed(ev.Membership(now, alive))
 
-    def _receive(self, key: str, payload: bytes, now: float) -> None:
+    def _receive_all(self, samples: list[tuple[str, bytes]], now: float) -> None:
+        """Decode one drain's samples and feed the core all of them at once."""
+        events: list[ev.Event] = []
+        for key, payload in samples:
+            self._receive(key, payload, now, events)
+        if events:
+            self._apply(self.node.handle_all(events), now)
+
+    def _receive(self, key: str, payload: bytes, now: float, events: list[ev.Event]) -> None:
         if key.startswith(self._prefix_rf):
             try:
                 self.vehicle.sense_rf(rf.decode(payload), now)
             except rf.RFFormatError:
-                self._feed(ev.Rejected(now, "bad_rf"))
+                events.append(ev.Rejected(now, "bad_rf"))
             return
         if not key.startswith(self._prefix_msg):
             if self.outgoing is not None:
                 self.outgoing.observe(key, payload, None, now)
             return
+        if self.outgoing is None and self._stale(key):
+            events.append(ev.Rejected(now, "stale_step"))
+            return
         try:
             message, envelope = self.decoder.decode_frame(payload, self.macs)
         except PeerMisbehaved as err:
             message, envelope = None, b""
-            self._feed(ev.Rejected(now, err.reason))
+            events.append(ev.Rejected(now, err.reason))
         if self.outgoing is not None:
             self.outgoing.observe(key, payload, message, now)
         if message is None:
             return
-        self._feed(ev.Received(now, message, envelope))
+        events.append(ev.Received(now, message, envelope))
         if isinstance(message, Evidence):
             for inner in message.envelopes:
-                quoted = self._verified(inner, now)
-                if quoted is not None:
-                    self._feed(ev.Received(now, quoted, inner, relayed=True))
+                try:
+                    # The signature too: a relayed envelope proves nothing without it.
+                    quoted = self.decoder.decode(inner)
+                except PeerMisbehaved as err:
+                    events.append(ev.Rejected(now, err.reason))
+                    continue
+                events.append(ev.Received(now, quoted, inner, relayed=True))
 
-    def _verified(self, envelope: bytes, now: float) -> Message | None:
-        """A quoted envelope, signature and all (a relay proves nothing without it)."""
-        try:
-            return self.decoder.decode(envelope)
-        except PeerMisbehaved as err:
-            self._feed(ev.Rejected(now, err.reason))
-            return None
+    def _stale(self, key: str) -> bool:
+        """Whether `key` names a message for a step the core has finished, which it
+        would drop as `stale_step` once decoded. Most of a step's Decides arrive after
+        their receiver moved on, and at n = 100 decoding them is a tenth of its work.
+        Evidence is always decoded: a proof excludes its accused whatever the step.
+        The key is only the sender's claim; an honest sender's is always true, and a
+        frame filed under a wrong key is one its receivers may ignore."""
+        slot = keys.step_and_phase(self.mission, key)
+        return slot is not None and slot[0] < self.node.step and slot[1] != _EVIDENCE
 
     def _feed(self, event: ev.Event) -> None:
         self._apply(self.node.handle(event), event.now)

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import enum
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -125,6 +126,7 @@ class Node:
     arrived: bool = False  # at this step's target
     solved_with: tuple[ev.Reports, int] = ((), 0)  # last solve's reports and threshold
     _out: list[ev.Action] = field(default_factory=list)
+    _adoption_due: bool = False  # decisions arrived since the last adoption check
     _members_key: tuple[frozenset[DroneId], int] | None = None
     _members: frozenset[DroneId] = frozenset()
 
@@ -140,10 +142,20 @@ class Node:
 
     def handle(self, event: ev.Event) -> list[ev.Action]:
         """Feed one event; returns the actions it causes, in order."""
+        return self.handle_all((event,))
+
+    def handle_all(self, events: Sequence[ev.Event]) -> list[ev.Action]:
+        """Feed events that arrived together (one drain of the bus, all at one `now`).
+
+        Each is dispatched in order, then the phase conditions are checked once at the
+        last one's time. The result is what feeding them one by one would give, only
+        without re-checking every condition after every message: at n = 100 a phase
+        brings 99 messages, and those checks cost more than the messages themselves."""
         self._out = []
-        if self.phase not in (Phase.DONE, Phase.ABORTED):
-            self._dispatch(event)
-            self._poll(event.now)
+        if events and self.phase not in (Phase.DONE, Phase.ABORTED):
+            for event in events:
+                self._dispatch(event)
+            self._poll(events[-1].now)
         return self._flush()
 
     def next_deadline(self) -> float | None:
@@ -251,8 +263,7 @@ class Node:
     def _on_decide(self, msg: Decide, now: float) -> None:
         self.decisions[msg.header.sender] = msg
         self._check_seen(msg)
-        if self.own_decision is None:
-            self._try_adopt(now)
+        self._adoption_due = True  # `_poll` looks for a waypoint to adopt
 
     # ---- equivocation evidence ----------------------------------------------------------
 
@@ -309,12 +320,18 @@ class Node:
     # ---- deadlines and phase changes ------------------------------------------------------
 
     def _poll(self, now: float) -> None:
-        """Advance through every phase whose condition now holds."""
+        """Advance through every phase whose condition now holds; then, if decisions
+        came in and we have none of our own, see whether one can be adopted."""
         for _ in range(16):  # each pass either changes phase or stops
             before = (self.phase, self.step, self.attempt)
             self._poll_once(now)
-            if (self.phase, self.step, self.attempt) == before:
+            if (self.phase, self.step, self.attempt) != before:
+                continue
+            if not self._adoption_due:
                 return
+            self._adoption_due = False
+            if self.own_decision is None:
+                self._try_adopt(now)
 
     def _poll_once(self, now: float) -> None:
         p, r = self.params, self.round

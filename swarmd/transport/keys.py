@@ -23,6 +23,16 @@ def all_messages(mission: str) -> str:
     return f"{ROOT}/{mission}/s/**"
 
 
+def step_and_phase(mission: str, key: str) -> tuple[int, str] | None:
+    """(step, phase name) from a `message` key of `mission`; None if it is not one."""
+    prefix = f"{ROOT}/{mission}/s/"
+    if not key.startswith(prefix):
+        return None
+    step, _, rest = key[len(prefix) :].partition("/")
+    phase = rest.partition("/")[0]
+    return (int(step), phase) if step.isdigit() and phase else None
+
+
 def alive(mission: str, drone: DroneId) -> str:
     return f"{ROOT}/{mission}/alive/{int(drone)}"
 

@@ -19,7 +19,7 @@ import pytest
 
 from launcher.plan import PlannedMission, PlanRequest, plan_mission
 from swarmd.codec import encode, frame
-from swarmd.core.messages import DroneId, Evidence, Header, Message, Reveal, Withdraw
+from swarmd.core.messages import DroneId, Evidence, Header, Message, Phase, Reveal, Withdraw
 from swarmd.core.node import Node
 from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig, ExitStatus
@@ -279,6 +279,29 @@ def test_garbage_and_bad_rf_are_counted_by_reason_and_rf_reaches_the_vehicle(
     assert exit_["rejections"]["malformed"] == 1 and exit_["rejections"]["bad_rf"] == 1
     assert events(log_dir, 0, "withdrew")[0]["reason"] == "no_fix"
     assert events(log_dir, 0, "aborted")
+
+
+def test_frames_for_a_finished_step_are_dropped_by_key_unless_they_are_evidence(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    daemons = [make_daemon(planned, network, i, log_dir) for i in range(5)]
+    mission = planned.manifest.mission_id
+    outsider = network.join(DroneId(99))
+    while daemons[0].node.step < 1:  # step 0 decided: its frames are stale now
+        for d in daemons:
+            d.turn()
+        network.clock.now += max(min(d.wait_s() for d in daemons), 1e-3)
+    garbage = b"\xc1 not msgpack"
+    before = daemons[0].node.rejections.copy()
+    outsider.publish(keys.message(mission, 0, Phase.DECIDE, DroneId(1)), garbage)
+    outsider.publish(keys.message(mission, 0, Phase.EVIDENCE, DroneId(1)), garbage)
+    daemons[0].turn()
+    outsider.up = False
+    new = daemons[0].node.rejections - before
+    # Not decoded at all (no "malformed"), except the evidence, which excludes whatever
+    # the step it was proved in.
+    assert new["stale_step"] >= 1 and new["malformed"] == 1
+    assert set(fly(daemons, network.clock).values()) == {ExitStatus(0, "finished")}
 
 
 def test_a_signed_envelope_needs_its_senders_tag_and_a_bad_quote_is_not_published(

@@ -402,6 +402,24 @@ def test_f_plus_one_matching_decisions_are_adopted() -> None:
     assert node.step == 1 and phase(node) is Phase.FLY
 
 
+def test_a_batch_that_completes_the_reveals_solves_before_adopting() -> None:
+    # Fed one by one, the last reveal makes us solve and publish our own decision
+    # before the peers' decisions behind it are read. Fed together (one drain of the
+    # bus) they must give the same: adopting instead would withhold our Decide, and
+    # the peers counting towards T would wait for it until their deadline.
+    node = make_node()
+    at = commit_round(node)
+    nearby = (Q[0][0] + 1.0, Q[0][1])
+    batch = [rx(at, reveal(peer)) for peer in PEERS]
+    batch += [rx(at, decide(1)), rx(at, decide(2, nearby))]
+    actions = node.handle_all(batch)
+    (own,) = published(actions, Decide)
+    assert own.header.sender == ME and not of_type(actions, ev.Decided)
+    assert phase(node) is Phase.DECIDE  # 3 of T = 4 matching decisions so far
+    (decided,) = of_type(node.handle(rx(at + 0.1, decide(3))), ev.Decided)
+    assert isinstance(decided, ev.Decided) and not decided.adopted
+
+
 def test_rival_decisions_are_not_adopted() -> None:
     node = make_node()
     node.handle(rx(1.0, decide(1)))
