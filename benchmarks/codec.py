@@ -18,7 +18,15 @@ from collections.abc import Callable, Sequence
 from functools import partial
 
 from swarmd.codec import Decoder, encode
-from swarmd.core.messages import Decide, DroneId, Header, Message, Reveal, envelope_digest
+from swarmd.core.messages import (
+    Decide,
+    DroneId,
+    Header,
+    Message,
+    Reveal,
+    envelope_digest,
+    pack_seen,
+)
 from swarmd.crypto import Signer
 
 MISSION = "bench-mission"
@@ -30,7 +38,7 @@ def messages(drones: int) -> dict[str, Message]:
     header = Header(MISSION, 12, 0, SENDER)
     ids = [DroneId(i) for i in range(drones)]
     cut = drones - drones // 10
-    seen = tuple((i, envelope_digest(i.to_bytes(2, "big"))) for i in ids)
+    seen = pack_seen((i, envelope_digest(i.to_bytes(2, "big"))) for i in ids)
     return {
         "reveal": Reveal(header, (1234.5, -678.25, 90.125), bytes(range(16))),
         "decide": Decide(header, (1.0, 2.0, 3.0), tuple(ids[:cut]), tuple(ids[cut:]), seen),

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import enum
 import math
-import struct
 from collections.abc import Callable, Container, Sequence
 from dataclasses import dataclass
 from operator import index
@@ -18,7 +17,7 @@ from typing import NamedTuple, NoReturn, assert_never, cast
 from swarmd.core.messages import (
     DIGEST_BYTES,
     NONCE_BYTES,
-    SEEN_DIGEST_BYTES,
+    SEEN_ENTRY_BYTES,
     Abstain,
     Commit,
     Decide,
@@ -36,8 +35,6 @@ MAX_MESSAGE_BYTES = 4096  # any envelope but an Evidence (see swarmd.codec)
 MAX_TEXT_BYTES = 64  # mission ids and withdraw/abstain reasons
 MAX_COUNTER = 2**32 - 1  # steps and attempts; far above any mission, far below int64
 MAX_COORD_M = 1e7  # |ENU coordinate|; beyond this a point is nonsense and squares overflow
-SEEN_ENTRY_BYTES = 1 + SEEN_DIGEST_BYTES  # Decide.seen on the wire: (id byte, digest) each
-_SEEN_ENTRY = struct.Struct(f"B{SEEN_DIGEST_BYTES}s")
 
 
 class Reason(enum.StrEnum):
@@ -142,13 +139,13 @@ class Rules:
     def drones(self, value: object) -> tuple[DroneId, ...]:
         return cast(tuple[DroneId, ...], tuple(self._id_bytes(value)))
 
-    def seen(self, value: object) -> tuple[tuple[DroneId, bytes], ...]:
+    def seen(self, value: object) -> bytes:
         if type(value) is not bytes:
             reject(Reason.WRONG_TYPE)
         if len(value) % SEEN_ENTRY_BYTES:
             reject(Reason.BAD_FIELD)
         self._id_bytes(value[::SEEN_ENTRY_BYTES])
-        return cast(tuple[tuple[DroneId, bytes], ...], tuple(_SEEN_ENTRY.iter_unpack(value)))
+        return value
 
     def _id_bytes(self, value: object) -> bytes:
         # Id lists travel as bin, one byte per id (MAX_DRONES = 256): every check below
@@ -184,10 +181,12 @@ def _withdraw(header: Header, body: Body, rules: Rules) -> Withdraw:
 
 def _decide(header: Header, body: Body, rules: Rules) -> Decide:
     waypoint = rules.vector(body["q"])
-    inliers, outliers = rules.drones(body["i"]), rules.drones(body["o"])
-    if set(inliers) & set(outliers):
-        reject(Reason.BAD_FIELD)
-    return Decide(header, waypoint, inliers, outliers, rules.seen(body["s"]))
+    inliers, outliers = body["i"], body["o"]
+    if type(inliers) is not bytes or type(outliers) is not bytes:
+        reject(Reason.WRONG_TYPE)
+    rules.drones(inliers + outliers)  # in the roster, and no id twice, in one list or both
+    ids = cast(tuple[DroneId, ...], tuple(inliers)), cast(tuple[DroneId, ...], tuple(outliers))
+    return Decide(header, waypoint, *ids, rules.seen(body["s"]))
 
 
 def _abstain(header: Header, body: Body, rules: Rules) -> Abstain:
@@ -232,12 +231,11 @@ def wire_body(message: Message) -> Body:
         case Withdraw() | Abstain():
             return {"r": message.reason}
         case Decide():
-            seen = b"".join(_ids([d]) + bytes(digest) for d, digest in message.seen)
             return {
                 "q": _floats(message.waypoint_enu_m),
                 "i": _ids(message.inliers),
                 "o": _ids(message.outliers),
-                "s": seen,
+                "s": bytes(message.seen),
             }
         case Evidence():
             return {"a": index(message.accused), "e": [bytes(e) for e in message.envelopes]}

@@ -13,6 +13,7 @@ from __future__ import annotations
 import enum
 import hashlib
 import struct
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import NewType
 
@@ -21,6 +22,7 @@ DroneId = NewType("DroneId", int)
 NONCE_BYTES = 16
 DIGEST_BYTES = 32
 SEEN_DIGEST_BYTES = 8
+SEEN_ENTRY_BYTES = 1 + SEEN_DIGEST_BYTES  # one `Decide.seen` entry: id byte, digest
 
 
 class Phase(enum.IntEnum):
@@ -74,16 +76,18 @@ class Withdraw:
 class Decide:
     """The sender's decision for the step.
 
-    `seen` lists, for every position the sender used, the sender of it and the first
-    SEEN_DIGEST_BYTES of the digest of the signed envelope it accepted. Peers compare
-    it with their own copies to expose equivocation they could not see directly.
+    `seen` names, for every position the sender used, the sender of it and the first
+    SEEN_DIGEST_BYTES of the digest of the signed envelope it accepted, packed as
+    `pack_seen` writes it. Peers compare it with their own copies to expose
+    equivocation they could not see directly. It stays packed because most receivers
+    only need to see that it equals what they hold, one bytes comparison at n = 100.
     """
 
     header: Header
     waypoint_enu_m: tuple[float, ...]
     inliers: tuple[DroneId, ...]
     outliers: tuple[DroneId, ...]
-    seen: tuple[tuple[DroneId, bytes], ...]
+    seen: bytes
 
 
 @dataclass(frozen=True)
@@ -137,3 +141,23 @@ def commitment_digest(header: Header, pos_enu_m: tuple[float, ...], nonce: bytes
 def envelope_digest(envelope: bytes) -> bytes:
     """Short digest of a signed envelope, as carried in `Decide.seen`."""
     return hashlib.sha256(envelope).digest()[:SEEN_DIGEST_BYTES]
+
+
+def seen_entry(drone: DroneId, digest: bytes) -> bytes:
+    """One `Decide.seen` entry. Raises ValueError for an id over 255 or a wrong digest."""
+    if len(digest) != SEEN_DIGEST_BYTES:
+        raise ValueError(f"a seen digest is {SEEN_DIGEST_BYTES} bytes, not {len(digest)}")
+    return bytes((drone,)) + digest
+
+
+def pack_seen(pairs: Iterable[tuple[DroneId, bytes]]) -> bytes:
+    """`Decide.seen` from (sender, envelope_digest) pairs, in the order given."""
+    return b"".join(seen_entry(drone, digest) for drone, digest in pairs)
+
+
+def seen_pairs(seen: bytes) -> list[tuple[DroneId, bytes]]:
+    """The (sender, digest) pairs of a packed `Decide.seen` (whole entries only)."""
+    step = SEEN_ENTRY_BYTES
+    return [
+        (DroneId(seen[i]), seen[i + 1 : i + step]) for i in range(0, len(seen) - step + 1, step)
+    ]

@@ -54,6 +54,7 @@ from swarmd.core.messages import (
     Reveal,
     Withdraw,
     commitment_digest,
+    pack_seen,
     phase_of,
 )
 from swarmd.core.messages import Phase as Kind
@@ -299,9 +300,8 @@ class Node:
         h = msg.header
         if (h.step, h.attempt) != (self.round.step, self.round.attempt):
             return
-        for drone in self.round.seen_differently(msg.seen):
-            if drone == self.me:
-                continue  # we know what we sent; nobody can forge our signature
+        # Not us: we know what we sent, and nobody can forge our signature.
+        for drone in self.round.seen_differently(msg.seen, h.sender, self.me):
             if drone not in self.round.notices_sent:
                 self.round.notices_sent.add(drone)
                 envelope = self.round.reveals[drone][1]
@@ -467,7 +467,7 @@ class Node:
     def _decide(self, result: Solution, ids: list[DroneId]) -> None:
         inliers = tuple(ids[i] for i in result.inliers)
         outliers = tuple(ids[i] for i in result.outliers)
-        seen = tuple((d, self.round.reveal_digest(d) or b"") for d in ids if d != self.me)
+        seen = pack_seen((d, self.round.reveal_digest(d) or b"") for d in ids if d != self.me)
         waypoint = tuple(float(x) for x in result.waypoint)
         self.own_decision = Decide(self._header(self.step), waypoint, inliers, outliers, seen)
         self.decisions[self.me] = self.own_decision

@@ -11,7 +11,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarmd.core.geometry import FloatArray
-from swarmd.core.messages import DroneId, Header, Reveal, commitment_digest, envelope_digest
+from swarmd.core.messages import (
+    SEEN_ENTRY_BYTES,
+    DroneId,
+    Header,
+    Reveal,
+    commitment_digest,
+    envelope_digest,
+    seen_entry,
+    seen_pairs,
+)
 
 
 @dataclass
@@ -31,9 +40,9 @@ class Round:
     # envelope_digest of each reveal envelope, computed once (Decide.seen is checked
     # against it for every decision, so at n = 100 it would be 10^4 hashes a step).
     reveal_digests: dict[DroneId, bytes] = field(default_factory=dict)
-    # (how many reveals it covers, their (id, digest) pairs): reveals only grow within a
-    # round, so the count says whether the pairs are current.
-    _digest_pairs: tuple[int, frozenset[tuple[DroneId, bytes | None]]] = (0, frozenset())
+    # (how many reveals it covers, our packed `Decide.seen` of every reveal but our
+    # own): reveals only grow within a round, so the count says whether it is current.
+    _reference: tuple[int, bytes] = (0, b"")
     # Reveals that overtook their own commitment on the network, until it arrives.
     early: dict[DroneId, tuple[Reveal, bytes]] = field(default_factory=dict)
 
@@ -67,14 +76,27 @@ class Round:
             digest = self.reveal_digests[sender] = envelope_digest(self.reveals[sender][1])
         return digest
 
-    def seen_differently(self, seen: tuple[tuple[DroneId, bytes], ...]) -> list[DroneId]:
-        """Drones whose reveal `seen` lists with another digest than the one we hold."""
-        if self._digest_pairs[0] != len(self.reveals):
-            pairs = frozenset((d, self.reveal_digest(d)) for d in self.reveals)
-            self._digest_pairs = (len(self.reveals), pairs)
-        # One set difference in C instead of a Python loop per entry: every decision of
-        # every peer passes through here.
-        return sorted(d for d, _ in set(seen) - self._digest_pairs[1] if d in self.reveals)
+    def seen_differently(self, seen: bytes, decider: DroneId, me: DroneId) -> list[DroneId]:
+        """Drones other than `me` whose reveal the packed `seen` of `decider`'s decision
+        lists with another digest than the one we hold.
+
+        Usually the decider used exactly the reveals we hold: then its `seen`, less our
+        own entry (whose digest only the shell knows), is our reference less the
+        decider's entry, and one bytes comparison says so. Anything else is compared
+        entry by entry."""
+        if _without(seen, me) == _without(self._reference_seen(me), decider):
+            return []
+        ours = {d: self.reveal_digest(d) for d in self.reveals}
+        return sorted(
+            {d for d, digest in seen_pairs(seen) if d != me and d in ours and ours[d] != digest}
+        )
+
+    def _reference_seen(self, me: DroneId) -> bytes:
+        if self._reference[0] != len(self.reveals):
+            others = sorted(d for d in self.reveals if d != me)
+            packed = b"".join(seen_entry(d, self.reveal_digest(d) or b"") for d in others)
+            self._reference = (len(self.reveals), packed)
+        return self._reference[1]
 
     def freeze(self, now: float) -> None:
         if self.frozen_at is None:
@@ -98,6 +120,15 @@ class Round:
         dim = len(next(iter(self.reveals.values()))[0]) if self.reveals else 0
         pts = np.array([self.reveals[d][0] for d in ids], dtype=np.float64).reshape(len(ids), dim)
         return ids, pts
+
+
+def _without(seen: bytes, drone: DroneId) -> bytes:
+    """Packed `seen` without `drone`'s first entry (ids sit every SEEN_ENTRY_BYTES)."""
+    at = seen[::SEEN_ENTRY_BYTES].find(bytes((drone,)))
+    if at < 0:
+        return seen
+    start = at * SEEN_ENTRY_BYTES
+    return seen[:start] + seen[start + SEEN_ENTRY_BYTES :]
 
 
 def header(mission_id: str, step: int, attempt: int, sender: DroneId) -> Header:

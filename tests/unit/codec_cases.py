@@ -29,6 +29,7 @@ from swarmd.core.messages import (
     Message,
     Reveal,
     Withdraw,
+    pack_seen,
 )
 from swarmd.crypto import Signer
 from swarmd.errors import PeerMisbehaved
@@ -73,7 +74,7 @@ def sample(kind: str, dim: int = 3) -> Message:
             (1.0, 2.0, -3.5)[:dim],
             (ids[0], ids[1], ids[2], ids[4]),
             (ids[5],),
-            tuple((i, bytes([i]) * 8) for i in ids[:4]),
+            pack_seen((i, bytes([i]) * 8) for i in ids[:4]),
         ),
         "abstain": Abstain(header(), "ambiguous: two spheres reach T"),
         "evidence": Evidence(header(), ACCUSED, quoted),
@@ -117,6 +118,6 @@ CONFLICTS: list[tuple[Message, Message]] = [
     (Abstain(header(3), "a"), Abstain(header(3), "b")),
     (
         replace(cast(Decide, sample("decide")), header=header(3)),
-        Decide(header(3), (0.0,) * 3, (), (), ()),
+        Decide(header(3), (0.0,) * 3, (), (), b""),
     ),
 ]

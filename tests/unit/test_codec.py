@@ -33,6 +33,7 @@ from swarmd.core.messages import (
     Message,
     Reveal,
     Withdraw,
+    pack_seen,
 )
 from swarmd.errors import MissionError
 from swarmd.mission import MANIFEST_FORMAT, Manifest, Origin, StepPublic, Timing
@@ -67,7 +68,7 @@ def test_decoded_fields_have_their_wire_types() -> None:
     assert isinstance(decide, Decide)
     assert all(type(x) is float for x in decide.waypoint_enu_m)
     assert all(type(i) is int for i in decide.inliers + decide.outliers)
-    assert all(type(d) is bytes for _, d in decide.seen)
+    assert type(decide.seen) is bytes
 
 
 def test_plain_mode_reveal_has_an_empty_nonce() -> None:
@@ -89,14 +90,14 @@ def test_extreme_but_legal_values_round_trip() -> None:
     edge = Reveal(header(N - 1, MAX_COUNTER, MAX_COUNTER), (MAX_COORD_M, -MAX_COORD_M, -0.0), b"")
     raw = encode(replace(edge, nonce=bytes(16)), SIGNERS[N - 1])
     assert decoder().decode(raw) == replace(edge, nonce=bytes(16))
-    empty = Decide(header(), (0.0, 0.0, 0.0), (), (), ())
+    empty = Decide(header(), (0.0, 0.0, 0.0), (), (), b"")
     assert decoder().decode(encode(empty, SIGNERS[1])) == empty
 
 
 def _largest_decide(signer_id: int = MAX_DRONES - 1) -> tuple[Decide, bytes]:
     ids = [DroneId(i) for i in range(MAX_DRONES)]
     h = Header("m" * 64, MAX_COUNTER, MAX_COUNTER, DroneId(signer_id))
-    seen = tuple((i, b"\xff" * 8) for i in ids)
+    seen = pack_seen((i, b"\xff" * 8) for i in ids)
     decide = Decide(h, (-MAX_COORD_M,) * 3, tuple(ids[:128]), tuple(ids[128:]), seen)
     return decide, encode(decide, SIGNERS[signer_id])
 
@@ -131,7 +132,7 @@ def test_any_legal_reveal_and_decide_round_trip(
     assert decoder(dim).decode(encode(message, SIGNERS[2])) == message
     ids = data.draw(st.permutations(range(N)))
     cut = data.draw(st.integers(0, N))
-    seen = tuple((DroneId(i), data.draw(st.binary(min_size=8, max_size=8))) for i in ids[:cut])
+    seen = pack_seen((DroneId(i), data.draw(st.binary(min_size=8, max_size=8))) for i in ids[:cut])
     inliers, outliers = tuple(map(DroneId, ids[:cut])), tuple(map(DroneId, ids[cut:]))
     decide = Decide(header(2, step), tuple(pos), inliers, outliers, seen)
     assert decoder(dim).decode(encode(decide, SIGNERS[2])) == decide
@@ -170,7 +171,7 @@ def test_decoder_refuses_a_mission_the_format_cannot_carry(mission: str, dim: in
         Commit(header(sender=MAX_DRONES), bytes(32)),
         Commit(Header("m" * 65, 0, 0, DroneId(0)), bytes(32)),
         Withdraw(header(), "x" * 65),
-        Decide(header(), (0.0, 0.0), (DroneId(1), DroneId(1)), (), ()),
+        Decide(header(), (0.0, 0.0), (DroneId(1), DroneId(1)), (), b""),
         Evidence(header(), ACCUSED, ()),
     ],
 )

@@ -31,6 +31,7 @@ from swarmd.core.messages import (
     Withdraw,
     commitment_digest,
     envelope_digest,
+    pack_seen,
 )
 from swarmd.core.node import TRANSITIONS, IllegalTransitionError, Node, Phase
 from swarmd.core.params import ProtocolParams
@@ -117,7 +118,7 @@ def decide(
     sender: int, waypoint: tuple[float, ...] = Q[0], step: int = 0, attempt: int = 0
 ) -> Decide:
     everyone = tuple(DroneId(i) for i in range(N))
-    return Decide(hdr(sender, step, attempt), waypoint, everyone, (), ())
+    return Decide(hdr(sender, step, attempt), waypoint, everyone, (), b"")
 
 
 def envelope(message: Message) -> bytes:
@@ -490,12 +491,12 @@ def test_a_decision_that_saw_another_reveal_makes_us_relay_ours_once() -> None:
     ours_digest = envelope_digest(envelope(ours))
     theirs = envelope_digest(envelope(reveal(2, pos=FAR)))
     # Three rival waypoints, so that nothing is adopted and every decision is checked.
-    agreeing = replace(decide(3, FAR2), seen=((DroneId(2), ours_digest),))
+    agreeing = replace(decide(3, FAR2), seen=pack_seen([(DroneId(2), ours_digest)]))
     assert not published(node.handle(rx(at + 0.1, agreeing)), Evidence)
-    conflicting = replace(decide(1, Q[0]), seen=((DroneId(2), theirs),))
+    conflicting = replace(decide(1, Q[0]), seen=pack_seen([(DroneId(2), theirs)]))
     (notice,) = published(node.handle(rx(at + 0.2, conflicting)), Evidence)
     assert notice.accused == DroneId(2) and notice.envelopes == (envelope(ours),)
-    again = replace(decide(4, FAR), seen=((DroneId(2), theirs),))
+    again = replace(decide(4, FAR), seen=pack_seen([(DroneId(2), theirs)]))
     assert not published(node.handle(rx(at + 0.3, again)), Evidence)
     assert not node.excluded and node.step == 0  # a notice is not a proof
 
