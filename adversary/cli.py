@@ -14,13 +14,14 @@ daemon's: 0 finished, 1 aborted, 2 bad usage or input, 128 + N after signal N.
 from __future__ import annotations
 
 import argparse
-import secrets
+import os
 import sys
 import traceback
 from collections.abc import Sequence
 
 import numpy as np
 
+import swarmd.without_openssl  # noqa: F401 - before numpy.random imports hashlib
 from adversary.behaviours import BEHAVIOURS, Coalition
 from adversary.zombie import ZombieHook
 from swarmd import cli as swarmd_cli
@@ -72,7 +73,7 @@ def build_hook(manifest: Manifest, clue: Clue, own: argparse.Namespace) -> Zombi
     if not 0 <= own.from_step < manifest.waypoints:
         raise ConfigError(f"--from-step must be in [0, {manifest.waypoints - 1}]")
     members = _coalition(own.coalition, manifest.drones) | {me}
-    seed = own.seed if own.seed is not None else secrets.randbits(63)
+    seed = own.seed if own.seed is not None else int.from_bytes(os.urandom(8)) >> 1
     coalition = Coalition(
         frozenset(members),
         protocol_params(manifest),

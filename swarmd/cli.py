@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import secrets
+import os
 import signal
 import sys
 import traceback
@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import FrameType
 
+import swarmd.without_openssl  # noqa: F401 - before anything imports hashlib
 from swarmd.core.messages import DroneId
 from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig
 from swarmd.errors import ConfigError, SwarmError
@@ -165,7 +166,7 @@ def _catch_signals() -> list[int]:
 
 
 def _seed() -> int:
-    return secrets.randbits(63)  # the vehicle's noise; nothing needs to reproduce it
+    return int.from_bytes(os.urandom(8)) >> 1  # the vehicle's noise; nobody reproduces it
 
 
 if __name__ == "__main__":

@@ -36,7 +36,6 @@ from __future__ import annotations
 import heapq
 import itertools
 import os
-import secrets
 import signal
 import time
 from collections.abc import Callable
@@ -116,7 +115,7 @@ class Daemon:
         self.mission = manifest.mission_id
         offsets = tuple(step.offset_enu_m for step in clue.steps)
         # The core's RNG draws the commit nonces, so it is seeded from the OS, not logged.
-        rng = rng or np.random.default_rng(secrets.randbits(128))
+        rng = rng or np.random.default_rng(int.from_bytes(os.urandom(16)))
         self.node = Node(protocol_params(manifest), self.me, offsets, rng)
         self.signer = Signer.from_hex(clue.private_key)
         self.decoder = codec.Decoder.from_manifest(manifest)

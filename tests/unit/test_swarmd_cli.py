@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -107,3 +109,15 @@ def test_invalid_zenoh_config(
 
 def test_log_in_a_missing_directory(mission: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "does not exist" in refused(args(mission, "--log", "/no/such/dir/d0.jsonl"), capsys)
+
+
+@pytest.mark.parametrize("entry", ["swarmd.cli", "adversary.cli"])
+def test_drone_processes_do_not_load_openssl(entry: str) -> None:
+    # 3.3 MiB of every drone's resident set (swarmd.without_openssl); a fresh
+    # interpreter, as the launcher starts them, since this one has hashlib already.
+    probe = (
+        f"import {entry}, hashlib, numpy.random, sys; numpy.random.default_rng(); "
+        "hashlib.sha256(b'x'); print('libcrypto' in open('/proc/self/maps').read())"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
