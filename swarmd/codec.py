@@ -139,9 +139,11 @@ def _parse_header(items: object, mission_id: str | None, roster: int) -> _Envelo
     if len(items) != 8:
         reject(Reason.MALFORMED)
     _, mission, step, attempt, phase, sender, body, signature = items
-    mission_text = text(mission)
-    if mission_id is not None and mission_text != mission_id:
-        reject(Reason.WRONG_MISSION)
+    # Our own mission id was checked once, in Decoder(): equal to it, it needs no more.
+    if mission_id is None or type(mission) is not str or mission != mission_id:
+        text(mission)
+        if mission_id is not None:
+            reject(Reason.WRONG_MISSION)
     counters = int_in(step, 0, MAX_COUNTER), int_in(attempt, 0, MAX_COUNTER)
     if type(sender) is not int:
         reject(Reason.WRONG_TYPE)
@@ -149,17 +151,20 @@ def _parse_header(items: object, mission_id: str | None, roster: int) -> _Envelo
         reject(Reason.UNKNOWN_SENDER)
     if type(body) is not dict:
         reject(Reason.WRONG_TYPE)
-    header = Header(mission_text, *counters, DroneId(sender))
+    header = Header(cast(str, mission), *counters, DroneId(sender))
     return _Envelope(header, _phase(phase), body, blob(signature, (SIGNATURE_BYTES,)))
+
+
+_PHASES = {int(p): p for p in Phase}
 
 
 def _phase(value: object) -> Phase:
     if type(value) is not int:
         reject(Reason.WRONG_TYPE)
-    try:
-        return Phase(value)
-    except ValueError:
-        raise Reject(Reason.UNKNOWN_PHASE) from None
+    phase = _PHASES.get(value)
+    if phase is None:
+        reject(Reason.UNKNOWN_PHASE)
+    return phase
 
 
 def _parse_body(envelope: _Envelope, rules: Rules) -> Message:

@@ -127,9 +127,11 @@ class Rules:
         if any(type(x) is not float for x in items):
             reject(Reason.WRONG_TYPE)
         floats = cast(list[float], items)
-        if not all(math.isfinite(x) for x in floats):
-            reject(Reason.NON_FINITE)
-        if any(abs(x) > MAX_COORD_M for x in floats):
+        # One comparison per coordinate in the common case: NaN fails it, and so do
+        # the infinities, which is all the other checks need to tell apart.
+        if not all(-MAX_COORD_M <= x <= MAX_COORD_M for x in floats):
+            if not all(math.isfinite(x) for x in floats):
+                reject(Reason.NON_FINITE)
             reject(Reason.BAD_FIELD)
         return tuple(floats)
 
@@ -153,10 +155,13 @@ class Rules:
         # ints and pairs its checks cost more than the MAC and the rest of the decode.
         if type(value) is not bytes:
             reject(Reason.WRONG_TYPE)
-        if value and max(value) >= self.roster:
+        if value.translate(None, _ROSTER_IDS[self.roster]):  # an id left: not in the roster
             reject(Reason.BAD_FIELD)
         distinct(value)
         return value
+
+
+_ROSTER_IDS = [bytes(range(roster)) for roster in range(MAX_DRONES + 1)]  # by roster size
 
 
 # What `encode` can check without a manifest: any supported dimension, the largest roster.
