@@ -12,7 +12,7 @@ The certificate assumes each honest report lies within 2σ of its true point
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from adversary.attacks import aim_collusion
@@ -71,6 +71,9 @@ def attack_and_solve(planned: PlannedMission, step: int, seed: int) -> tuple[flo
     sigma=st.sampled_from([0.5, 1.0, 2.0]),
     seed=st.integers(min_value=0, max_value=2**31),
 )
+# Found by this test: four of five honest reports on a short arc fit a circle that
+# misses the fifth by just over τ (the solver's widened refit takes all five).
+@example(dim=2, drones=7, sigma=0.5, seed=586)
 def test_certified_budget_never_yields_a_far_waypoint(
     dim: int, drones: int, sigma: float, seed: int
 ) -> None:
