@@ -8,12 +8,12 @@ time, now = (monotonic() - t0) · time_scale, then in this order:
   1. membership: a change in `bus.alive()` becomes a `Membership` event;
   2. the vehicle: `poll(now)` gives `Arrived`/`Fix` events (stamped when they happened);
   3. the bus: every drained sample is routed by key. RF-environment samples go to the
-     vehicle; protocol frames for a step the core has finished are dropped by key
-     (counted `stale_step`; evidence excepted), the rest are decoded and authenticated
-     by our MAC tag (a rejection is fed as `Rejected`, so the core counts it by
-     reason), and the envelopes inside an Evidence are decoded with their signatures
-     and fed as `Received(relayed=True)`, as in `launcher.sim`; anything else is only
-     shown to the outgoing hook. The whole drain goes to the core in one
+     vehicle. Protocol frames for a step the core has finished are dropped by key and
+     counted here as `stale_step` (evidence excepted). The rest are decoded and
+     authenticated by our MAC tag (a rejection is fed as `Rejected`, so the core counts
+     it by reason), and the envelopes inside an Evidence are decoded with their
+     signatures and fed as `Received(relayed=True)`, as in `launcher.sim`; anything
+     else is only shown to the outgoing hook. The whole drain goes to the core in one
      `Node.handle_all`, which checks its phase conditions once, not per message;
   4. timers: delayed posts and wake-ups of the outgoing hook that fell due;
   5. a `Tick` once the core's next deadline has passed.
@@ -38,6 +38,7 @@ import itertools
 import os
 import signal
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -134,6 +135,7 @@ class Daemon:
         self._shown: tuple[int, int, str] | None = None
         self._next_telemetry = 0.0
         self._shut = False
+        self._stale_dropped = 0  # frames dropped by key (`_stale`), before the core
 
     # ---- the loop -------------------------------------------------------------------------
 
@@ -206,6 +208,11 @@ class Daemon:
         wait = (min(due) - now) / self.config.time_scale
         return max(0.0, min(wait, self._next_telemetry - wall, MAX_WAIT_S))
 
+    @property
+    def rejections(self) -> Counter[str]:
+        """Refused input by reason: the core's count plus the frames dropped by key."""
+        return self.node.rejections + Counter(stale_step=self._stale_dropped)
+
     def mission_time(self, wall: float) -> float:
         """Mission seconds at wall-clock reading `wall` (0 until the mission starts)."""
         return 0.0 if self.t0 is None else (wall - self.t0) * self.config.time_scale
@@ -245,7 +252,7 @@ class Daemon:
             self.mission_time(self.clock()),
             code=status.code,
             reason=status.reason,
-            rejections=dict(sorted(self.node.rejections.items())),
+            rejections=dict(sorted(self.rejections.items())),
             queue_overflow=int(getattr(self.bus, "overflow", 0)),
         )
 
@@ -278,7 +285,7 @@ class Daemon:
                 self.outgoing.observe(key, payload, None, now)
             return
         if self.outgoing is None and self._stale(key):
-            events.append(ev.Rejected(now, "stale_step"))
+            self._stale_dropped += 1  # not the core's business: nothing it holds changes
             return
         try:
             message, envelope = self.decoder.decode_frame(payload, self.macs)

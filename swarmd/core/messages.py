@@ -128,14 +128,16 @@ def phase_of(message: Message) -> Phase:
     return PHASE_OF[type(message)]
 
 
+_COUNTERS = struct.Struct(">qqq")  # step, attempt, sender
+
+
 def commitment_digest(header: Header, pos_enu_m: tuple[float, ...], nonce: bytes) -> bytes:
     """SHA-256 over the header, the position (float64, big-endian) and the nonce."""
-    h = hashlib.sha256()
-    h.update(header.mission_id.encode())
-    h.update(struct.pack(">qqq", header.step, header.attempt, header.sender))
-    h.update(struct.pack(f">{len(pos_enu_m)}d", *pos_enu_m))
-    h.update(nonce)
-    return h.digest()
+    counters = _COUNTERS.pack(header.step, header.attempt, header.sender)
+    position = struct.pack(f">{len(pos_enu_m)}d", *pos_enu_m)
+    return hashlib.sha256(
+        b"".join((header.mission_id.encode(), counters, position, nonce))
+    ).digest()
 
 
 def envelope_digest(envelope: bytes) -> bytes:

@@ -102,17 +102,20 @@ class Round:
         if self.frozen_at is None:
             self.frozen_at = now
 
-    def committers(self) -> frozenset[DroneId]:
-        return frozenset(self.commits) - self.withdrawn
+    def awaiting_commits(self, members: frozenset[DroneId]) -> bool:
+        """Whether a live member has neither committed nor withdrawn."""
+        return len(members.difference(self.withdrawn, self.commits)) > 0
 
-    def awaiting_commits(self, members: frozenset[DroneId]) -> frozenset[DroneId]:
-        return members - self.withdrawn - frozenset(self.commits)
-
-    def awaiting_reveals(
-        self, members: frozenset[DroneId], commit_reveal: bool
-    ) -> frozenset[DroneId]:
-        expected = self.committers() & members if commit_reveal else members - self.withdrawn
-        return expected - frozenset(self.reveals)
+    def awaiting_reveals(self, members: frozenset[DroneId], commit_reveal: bool) -> bool:
+        """Whether a committed (in plain mode: live) member that has not withdrawn has
+        not revealed yet. Asked after every message of the phase, so it stops at the
+        first one it finds."""
+        if not commit_reveal:
+            return len(members.difference(self.withdrawn, self.reveals)) > 0
+        if len(self.reveals) >= len(self.commits):
+            return False  # every accepted reveal matches a commitment: none is missing
+        reveals, withdrawn = self.reveals, self.withdrawn
+        return any(d not in reveals and d in members and d not in withdrawn for d in self.commits)
 
     def points(self, excluded: frozenset[DroneId]) -> tuple[list[DroneId], FloatArray]:
         """Reporters (sorted) and their positions, leaving out excluded drones."""

@@ -92,6 +92,11 @@ class KinematicVehicle:
         self.bias = self._draw_bias()
 
     def poll(self, now_s: float) -> list[VehicleEvent]:
+        if self.resting and not self.captured_at and now_s < self.next_fix_s:
+            # At rest and not spoofed, nothing moves until the next fix (a capture can
+            # only begin in `sense_rf`): the daemon asks on every turn of its loop.
+            self.t_s = max(self.t_s, now_s)
+            return []
         out: list[VehicleEvent] = []
         while self.t_s < now_s:
             # Hovering on the target with no spoofer moving the believed position is

@@ -292,12 +292,12 @@ def test_frames_for_a_finished_step_are_dropped_by_key_unless_they_are_evidence(
             d.turn()
         network.clock.now += max(min(d.wait_s() for d in daemons), 1e-3)
     garbage = b"\xc1 not msgpack"
-    before = daemons[0].node.rejections.copy()
+    before = daemons[0].rejections
     outsider.publish(keys.message(mission, 0, Phase.DECIDE, DroneId(1)), garbage)
     outsider.publish(keys.message(mission, 0, Phase.EVIDENCE, DroneId(1)), garbage)
     daemons[0].turn()
     outsider.up = False
-    new = daemons[0].node.rejections - before
+    new = daemons[0].rejections - before
     # Not decoded at all (no "malformed"), except the evidence, which excludes whatever
     # the step it was proved in.
     assert new["stale_step"] >= 1 and new["malformed"] == 1
