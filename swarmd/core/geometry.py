@@ -246,7 +246,7 @@ class _Search:
             return np.zeros((0, len(self.points)), dtype=bool)
         self.any_well_posed = True
         masks = support_mask(self.points, centres[ok], radii[ok], self.tol)
-        _, first = np.unique(np.packbits(masks, axis=1), axis=0, return_index=True)
+        _, first = np.unique(_row_keys(masks), return_index=True)
         masks = masks[first]
         counts = masks.sum(axis=1)
         self.best_support = max(self.best_support, int(counts.max()))
@@ -328,6 +328,13 @@ class _Search:
         if not self.any_well_posed:
             reason = NoDecisionReason.DEGENERATE
         return NoDecision(reason, self.best_support, method, trials)
+
+
+def _row_keys(masks: BoolArray) -> npt.NDArray[np.void]:
+    """One opaque key per mask row, ordered as the rows' bytes: `np.unique` on these is
+    `np.unique(..., axis=0)` without its per-column structured dtype (10× slower)."""
+    packed = np.ascontiguousarray(np.packbits(masks, axis=1))
+    return packed.view(np.dtype((np.void, packed.shape[1]))).ravel()
 
 
 @functools.lru_cache(maxsize=64)

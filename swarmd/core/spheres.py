@@ -59,7 +59,7 @@ def spheres_through(subsets_m: FloatArray) -> tuple[FloatArray, FloatArray, Bool
         )
     else:
         a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
-        bc, ca, ab = np.cross(b, c), np.cross(c, a), np.cross(a, b)
+        bc, ca, ab = _cross(b, c), _cross(c, a), _cross(a, b)
         det = np.einsum("ni,ni->n", a, bc)
         numer = half_sq[:, 0:1] * bc + half_sq[:, 1:2] * ca + half_sq[:, 2:3] * ab
     scale = np.prod(np.linalg.norm(rel, axis=2), axis=1)
@@ -70,6 +70,15 @@ def spheres_through(subsets_m: FloatArray) -> tuple[FloatArray, FloatArray, Bool
     centres = np.where(ok[:, None], anchor + offset, np.nan)
     radii = np.where(ok, np.sqrt(np.einsum("ni,ni->n", offset, offset)), np.nan)
     return centres, radii, ok
+
+
+def _cross(u: FloatArray, w: FloatArray) -> FloatArray:
+    """Row-wise u × w for (N, 3) arrays (np.cross spends most of its time on axis checks)."""
+    out = np.empty_like(u)
+    out[:, 0] = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
+    out[:, 1] = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]
+    out[:, 2] = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+    return out
 
 
 def sphere_through(points_m: npt.ArrayLike) -> Sphere | None:
@@ -99,15 +108,18 @@ def fit_algebraic(points_m: FloatArray) -> Sphere | None:
 def refit_geometric(points_m: FloatArray, start: Sphere) -> Sphere:
     """Geometric least squares (Gauss-Newton on |p - c| - r) from `start`."""
     centre, radius = start.centre.copy(), start.radius
+    # One Jacobian buffer for every step: its last column (d residual / d r) is -1.
+    jacobian = np.empty((len(points_m), points_m.shape[1] + 1))
+    jacobian[:, -1] = -1.0
     for _ in range(GAUSS_NEWTON_STEPS):
-        diff = points_m - centre
-        dist = np.linalg.norm(diff, axis=1)
-        if np.any(dist == 0):
+        diff = centre - points_m  # minus (p - c): d residual / d c = -(p - c) / |p - c|
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        if not dist.all():
             break
-        jacobian = np.hstack([-diff / dist[:, None], -np.ones((len(dist), 1))])
-        step, *_ = np.linalg.lstsq(jacobian, -(dist - radius), rcond=None)
+        np.divide(diff, dist[:, None], out=jacobian[:, :-1])
+        step = np.linalg.lstsq(jacobian, radius - dist, rcond=None)[0]
         centre, radius = centre + step[:-1], radius + float(step[-1])
-        if np.linalg.norm(step) < 1e-9 * max(1.0, abs(radius)):
+        if math.sqrt(float(step @ step)) < 1e-9 * max(1.0, abs(radius)):
             break
     return Sphere(centre, abs(radius))
 
