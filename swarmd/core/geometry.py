@@ -72,7 +72,6 @@ MAX_RANSAC_TRIALS = 100_000
 MIN_RANSAC_TRIALS = 64  # one batch, even when the bound says a single draw would do
 UNIT_TOLERANCE = 1e-6
 REFIT_ROUNDS = 3
-WIDENED_TOLERANCE = 2.0  # a refit short of T fits once more on reports within 2τ
 PROMOTED_CANDIDATES = 4  # sub-threshold candidates refitted per batch when none reach it
 
 
@@ -287,29 +286,17 @@ class _Search:
         return accepted.solution(self.points, self.origin, method, trials)
 
     def _refit(self, mask: BoolArray) -> _Accepted | None:
-        """Refit on the inliers and recount until the inlier set settles.
-
-        A fit on a subset can sit just off the reports it left out: four noisy reports
-        on a short arc fit a circle that misses the fifth by 1.6 m, while the fit of all
-        five keeps every one within 1 m. So once, when a refit falls short of the
-        threshold, the next fit takes every report within 2τ instead (the local
-        optimisation of LO-RANSAC). Acceptance is unchanged: T reports within τ of
-        the final fit."""
-        accepted, widened = None, False
-        for _ in range(REFIT_ROUNDS + 1):
+        """Refit on the inliers and recount until the inlier set settles."""
+        accepted = None
+        for _ in range(REFIT_ROUNDS):
             sphere = fit_least_squares(self.points[mask])
             if sphere is None:
                 return None
-            distance = np.abs(sphere.residuals(self.points))
-            new_mask = distance <= self.tol
+            new_mask = np.abs(sphere.residuals(self.points)) <= self.tol
             support = int(new_mask.sum())
             self.best_support = max(self.best_support, support)
             if support < self.threshold:
-                wide = distance <= WIDENED_TOLERANCE * self.tol
-                if widened or int(wide.sum()) < self.threshold:
-                    return None
-                mask, widened = wide, True
-                continue
+                return None
             settled = np.array_equal(new_mask, mask)
             mask = new_mask  # the inliers of `sphere`, which reach the threshold
             accepted = _Accepted(sphere, mask, sphere.waypoint(self.unit))
