@@ -149,9 +149,11 @@ class Node:
         """Feed events that arrived together (one drain of the bus, all at one `now`).
 
         Each is dispatched in order, then the phase conditions are checked once at the
-        last one's time. The result is what feeding them one by one would give, only
-        without re-checking every condition after every message: at n = 100 a phase
-        brings 99 messages, and those checks cost more than the messages themselves."""
+        last one's time (they share one `now`, so no deadline falls between them). What
+        changes phase inside a message (the first reveal freezing the commit set) still
+        happens in dispatch; the rest waits for the one check, solving before adopting,
+        as feeding them one by one would. At n = 100 a phase brings 99 messages, and
+        re-checking every condition after each cost more than the messages themselves."""
         self._out = []
         if events and self.phase not in (Phase.DONE, Phase.ABORTED):
             for event in events:
