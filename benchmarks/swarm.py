@@ -191,7 +191,7 @@ def consensus_latencies(
     decoder = codec.Decoder.from_manifest(load_manifest(mission / "manifest.json"))
     last_reveal: dict[tuple[int, int], float] = {}
     for t_wall, key, payload in reveals:
-        if f"/{Phase.REVEAL.name.lower()}/" not in key:
+        if f"/{keys.phase_segment(Phase.REVEAL)}/" not in key:
             continue
         try:
             message = decoder.decode(codec.unframe(payload, decoder.roster))

@@ -139,17 +139,18 @@ class Rules:
         return DroneId(int_in(value, 0, self.roster - 1))
 
     def drones(self, value: object) -> tuple[DroneId, ...]:
-        return cast(tuple[DroneId, ...], tuple(self._id_bytes(value)))
+        return cast(tuple[DroneId, ...], tuple(self.ids(value)))
 
     def seen(self, value: object) -> bytes:
         if type(value) is not bytes:
             reject(Reason.WRONG_TYPE)
         if len(value) % SEEN_ENTRY_BYTES:
             reject(Reason.BAD_FIELD)
-        self._id_bytes(value[::SEEN_ENTRY_BYTES])
+        self.ids(value[::SEEN_ENTRY_BYTES])
         return value
 
-    def _id_bytes(self, value: object) -> bytes:
+    def ids(self, value: object) -> bytes:
+        """`value` if it is a bin of distinct roster ids, one byte each."""
         # Id lists travel as bin, one byte per id (MAX_DRONES = 256): every check below
         # runs in C. A Decide at n = 100 carries three such lists, and as msgpack arrays of
         # ints and pairs its checks cost more than the MAC and the rest of the decode.
@@ -189,7 +190,7 @@ def _decide(header: Header, body: Body, rules: Rules) -> Decide:
     inliers, outliers = body["i"], body["o"]
     if type(inliers) is not bytes or type(outliers) is not bytes:
         reject(Reason.WRONG_TYPE)
-    rules.drones(inliers + outliers)  # in the roster, and no id twice, in one list or both
+    rules.ids(inliers + outliers)  # in the roster, and no id twice, in one list or both
     ids = cast(tuple[DroneId, ...], tuple(inliers)), cast(tuple[DroneId, ...], tuple(outliers))
     return Decide(header, waypoint, *ids, rules.seen(body["s"]))
 

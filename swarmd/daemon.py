@@ -64,7 +64,7 @@ from swarmd.vehicle.base import Vehicle
 EXIT_FINISHED = 0
 EXIT_ABORTED = 1
 EXIT_CRASHED = 70  # EX_SOFTWARE: our own bug; the traceback is on stderr
-_EVIDENCE = Kind.EVIDENCE.name.lower()  # its key segment (keys.message)
+_EVIDENCE = keys.phase_segment(Kind.EVIDENCE)
 MAX_WAIT_S = 0.05  # wall: the longest the loop sleeps, so signals are seen promptly
 
 

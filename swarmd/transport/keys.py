@@ -16,7 +16,12 @@ ROOT = "geoswarm"
 
 
 def message(mission: str, step: int, phase: Phase, drone: DroneId) -> str:
-    return f"{ROOT}/{mission}/s/{step}/{phase.name.lower()}/{int(drone)}"
+    return f"{ROOT}/{mission}/s/{step}/{phase_segment(phase)}/{int(drone)}"
+
+
+def phase_segment(phase: Phase) -> str:
+    """How `phase` is spelled in a `message` key."""
+    return phase.name.lower()
 
 
 def all_messages(mission: str) -> str:
