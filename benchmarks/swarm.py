@@ -59,10 +59,14 @@ from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
 TIME_SCALES = {10: 10.0, 25: 5.0, 50: 4.0, 100: 2.0}
 ENVELOPE_BYTES = 137  # a signed 3-D Reveal envelope; its frame adds MAC_BYTES per drone
 FANIN_PERIOD_S = {10: 0.5, 25: 0.5, 50: 1.0, 100: 2.0}
-# Peak resident set (what the target is about), and the proportional and private
-# shares: the pages of Python, numpy and zenoh are shared by every drone process.
+# Peak resident set (what the target is about), its file-backed and anonymous parts,
+# and the proportional and private shares: the pages of Python, numpy and zenoh are
+# shared by every drone process. The file-backed part depends on the kernel's page
+# cache as much as on us (docs/figures.md, "Memory"), the anonymous part only on us.
 MEMORY = {
     "rss": ("status", "VmHWM:"),
+    "rss_file": ("status", "RssFile:"),
+    "rss_anon": ("status", "RssAnon:"),
     "pss": ("smaps_rollup", "Pss:"),
     "private": ("smaps_rollup", "Private_Dirty:"),
 }

@@ -167,6 +167,8 @@ class ZenohBus:
         self._holding = False
         self._grace_until = 0.0
         self._absent_since: dict[DroneId, float] = {}
+        self._token_events = 0  # bumped by every token callback
+        self._view_events = -1  # the count `_view` was last worked out from
         self._closed = False
         self._subscribers: list[zenoh.Subscriber[None]] = [
             session.liveliness().declare_subscriber(
@@ -232,6 +234,7 @@ class ZenohBus:
                 self._present.add(drone)
             else:
                 self._present.discard(drone)
+            self._token_events += 1
         self._ready.set()
 
     # ---- the Bus protocol ---------------------------------------------------------------
@@ -254,9 +257,21 @@ class ZenohBus:
         self._ready.clear()  # before the drain that follows, so no arrival is missed
 
     def alive(self) -> frozenset[DroneId]:
+        now = time.monotonic()
+        # The daemon asks on every turn of its loop. With no token news since the view
+        # was worked out and nothing pending (a departure to confirm, a held view, a
+        # grace period), the answer is the same view; working it out again costs 8 µs
+        # at n = 100. A lost router always shows as token news: its tokens vanish.
+        if (
+            self._view_events == self._token_events
+            and not self._absent_since
+            and not self._holding
+            and now >= self._grace_until
+        ):
+            return self._view
         with self._lock:
             present = frozenset(self._present) | {self.me}
-        now = time.monotonic()
+            events = self._token_events
         if self.client_mode and not self.session.info.routers_zid():
             self._holding = True  # no router: we know nothing new about the others
             return self._view
@@ -273,6 +288,9 @@ class ZenohBus:
         # tokens can vanish a moment before the session reports the router gone.
         kept = {d for d in self._view - present if now - self._absent_since[d] < REMOVAL_CONFIRM_S}
         self._view = present | kept
+        for drone in [d for d in self._absent_since if d not in self._view]:
+            del self._absent_since[drone]  # gone for good: nothing left to confirm
+        self._view_events = events
         return self._view
 
     def close(self) -> None:
