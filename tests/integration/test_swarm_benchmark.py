@@ -34,6 +34,9 @@ def test_quick_benchmark_prints_every_figure() -> None:
         assert figure["samples"] > 0 and 0 < figure["p50"] <= figure["p95"], name
     assert run["fanin_ms"]["rounds_complete"] == run["fanin_ms"]["rounds"] > 0
     assert run["ratio_p50"] > 0 and run["ratio_verified_p50"] > 0
-    for kind in ("rss_mib", "pss_mib", "private_mib"):
+    for kind in ("rss_mib", "rss_file_mib", "rss_anon_mib", "pss_mib", "private_mib"):
         assert 0 < run[kind]["median"] <= run[kind]["max"], kind
+    # Both parts of the resident set are measured, and neither exceeds the whole.
+    assert run["rss_file_mib"]["max"] <= run["rss_mib"]["max"]
+    assert run["rss_anon_mib"]["max"] <= run["rss_mib"]["max"]
     assert run["startup_s"] > 0
