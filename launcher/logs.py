@@ -169,8 +169,8 @@ def _on_withdrew(log: DroneLog, obj: dict[str, Any]) -> None:
 
 
 def _on_excluded(log: DroneLog, obj: dict[str, Any]) -> None:
-    # Here "drone" is the excluded peer, not the logger (see swarmd.replay).
-    excluded = ev.Excluded(DroneId(int(obj["drone"])), str(obj["reason"]))
+    # "drone" is the logger, as on every line; the peer it excluded is "excluded".
+    excluded = ev.Excluded(DroneId(int(obj["excluded"])), str(obj["reason"]))
     log.exclusions.append((int(obj["step"]), excluded))
 
 

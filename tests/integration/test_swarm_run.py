@@ -166,10 +166,13 @@ def copy_mission(source: Path, target: Path) -> Path:
     return target
 
 
-def assert_no_wrong(summary: dict[str, Any]) -> None:
+def assert_safe(summary: dict[str, Any]) -> None:
+    """No wrong decision at any step, and nobody but a liar excluded by anyone."""
     assert summary["wrong_decisions"] == 0
     for step in summary["steps"]:
         assert step["wrong_decisions"] == 0
+        excluded = {drone for drone, _ in step["exclusions"]}
+        assert excluded <= set(summary["liars"]), (step["step"], step["exclusions"])
 
 
 # ---- missions --------------------------------------------------------------------------------
@@ -181,7 +184,7 @@ def test_seven_honest_drones_in_2d(mission_2d: Path, tmp_path: Path, runs: Runs)
     assert code == 0, summary["outcome"]
     assert summary["success"] and summary["mode"] == "run"
     assert summary["honest_finished"] == summary["honest_total"] == 7
-    assert_no_wrong(summary)
+    assert_safe(summary)
     drones = [p for p in summary["processes"] if p["role"] == "drone"]
     assert len({p["pid"] for p in drones}) == 7  # seven distinct OS processes
     assert all(p["exit_code"] == 0 for p in drones)
@@ -196,7 +199,7 @@ def test_ten_drones_in_3d_with_certified_zombies(tmp_path: Path, runs: Runs) -> 
     code, summary = run.finish()
     assert code == 0, summary["outcome"]
     assert len(summary["liars"]) == 2 and summary["honest_total"] == 8
-    assert_no_wrong(summary)
+    assert_safe(summary)
     zombies = [p for p in summary["processes"] if p["role"] == "zombie"]
     assert sorted(p["drone"] for p in zombies) == summary["liars"]
 
@@ -208,7 +211,7 @@ def test_zombies_over_the_budget_abort_and_never_follow_a_fake(
     code, summary = runs.start(mission, "--zombies", "3", "--strategy", "collude").finish()
     assert code == 1
     assert summary["outcome"] == "aborted" and summary["aborted_at_steps"]
-    assert_no_wrong(summary)
+    assert_safe(summary)
 
 
 # ---- faults --------------------------------------------------------------------------------
@@ -225,7 +228,7 @@ def test_kill_9_of_a_drone_mid_step(mission_2d: Path, tmp_path: Path, runs: Runs
     assert code == 0, summary["outcome"]
     assert summary["lost"] == [victim]
     assert summary["honest_finished"] == summary["honest_total"] == 6
-    assert_no_wrong(summary)
+    assert_safe(summary)
 
 
 def test_sigstop_of_a_drone_drops_it_by_lease(mission_2d: Path, tmp_path: Path, runs: Runs) -> None:
@@ -239,7 +242,7 @@ def test_sigstop_of_a_drone_drops_it_by_lease(mission_2d: Path, tmp_path: Path, 
     code, summary = run.finish()
     assert code == 0, summary["outcome"]
     assert summary["lost"] == [victim]
-    assert_no_wrong(summary)
+    assert_safe(summary)
     others = [d for d in range(7) if d != victim]
     dropped = [
         e for e in log_events(mission, others[0]) if e["event"] == "membership"
@@ -260,7 +263,7 @@ def test_router_killed_mid_mission_is_restarted(
     assert code == 0, summary["outcome"]
     assert summary["router_restarts"] >= 1
     assert summary["lost"] == []
-    assert_no_wrong(summary)
+    assert_safe(summary)
 
 
 def test_ctrl_c_leaves_no_process_and_no_port(mission_2d: Path, tmp_path: Path, runs: Runs) -> None:

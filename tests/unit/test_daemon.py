@@ -17,8 +17,10 @@ import msgpack
 import numpy as np
 import pytest
 
+from launcher.logs import read_log as fold_log
 from launcher.plan import PlannedMission, PlanRequest, plan_mission
 from swarmd.codec import encode, frame
+from swarmd.core import events as ev
 from swarmd.core.messages import DroneId, Evidence, Header, Message, Phase, Reveal, Withdraw
 from swarmd.core.node import Node
 from swarmd.crypto import PairwiseMacs, Signer
@@ -258,6 +260,9 @@ def test_an_equivocating_hook_is_caught_and_excluded(
         [excluded] = events(log_dir, i, "excluded")
         assert excluded["excluded"] == 4 and excluded["reason"] == "equivocation"
         assert excluded["drone"] == i
+        # What `swarm run` reports reads the same line: the peer, not the logger.
+        folded = fold_log(log_dir / f"drone-{i}.jsonl")
+        assert folded.exclusions == [(excluded["step"], ev.Excluded(DroneId(4), "equivocation"))]
     assert any(m is not None for _, m in hook.seen)
 
 

@@ -44,7 +44,7 @@ def write_mission_log(path: Path, drone: int, *, finish: bool = True) -> None:
               threshold=3)  # fmt: skip
     log.write("decided", 40.0, step=0, attempt=1, waypoint_enu_m=[5.0, 6.0], inliers=[0, 1],
               outliers=[2], adopted=False, reports=reports, threshold=2)  # fmt: skip
-    log.write("excluded", 41.0, step=0, drone=2, reason="strikes")
+    log.write("excluded", 41.0, step=0, excluded=2, reason="strikes")
     log.write("phase", 41.0, step=1, attempt=0, phase="commit")
     log.write("membership", 42.0, alive=[0, 1])
     log.write("decided", 80.0, step=1, attempt=0, waypoint_enu_m=[7.0, 8.0], inliers=[0, 1],
@@ -66,7 +66,7 @@ def test_a_daemon_log_folds_into_a_drone_record(tmp_path: Path) -> None:
     assert log.mission_time_s == 81.0
     assert log.alive == {0, 1} and (log.step, log.phase) == (1, "done")
     assert log.targets == [(0, (10.0, 20.0))]
-    # An `excluded` line names the excluded peer in "drone"; the logger stays drone 1.
+    # An `excluded` line names the peer in "excluded"; "drone" is the logger, drone 1.
     assert log.exclusions == [(0, ev.Excluded(DroneId(2), "strikes"))]
     record = log.record(liar=False)
     assert record.decisions[0].attempt == 1  # the retry's decision is the one followed
