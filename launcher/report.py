@@ -119,6 +119,14 @@ def _consensus_sets(solved: list[ev.Decided]) -> tuple[list[int], list[int]]:
     return [int(i) for i in inliers], [int(i) for i in outliers]
 
 
+def _exclusions(pairs: list[tuple[int, str]]) -> str:
+    """'5,7 (strikes)': the excluded drones grouped by reason, so the column stays short."""
+    by_reason: dict[str, list[int]] = {}
+    for drone, reason in pairs:
+        by_reason.setdefault(reason, []).append(drone)
+    return "; ".join(f"{','.join(map(str, ids))} ({r})" for r, ids in by_reason.items()) or "-"
+
+
 def print_table(summary: dict[str, Any], console: Console) -> None:
     """A per-step table, then the verdict."""
     table = Table(title=f"mission {summary['mission_id']}")
@@ -132,7 +140,7 @@ def print_table(summary: dict[str, Any], console: Console) -> None:
             _metres(step["median_error_m"]),
             str(step["wrong_decisions"]),
             ",".join(map(str, step["outliers"])) or "-",
-            ",".join(f"{d}({r})" for d, r in step["exclusions"]) or "-",
+            _exclusions(step["exclusions"]),
         )
     console.print(table)
     counts: dict[str, int] = summary["rejections"]

@@ -191,3 +191,25 @@ def test_the_table_shows_routine_drops_apart_from_refusals() -> None:
     assert "refused messages: bad_mac=2" in text
     print_table(summary | {"rejections": {"stale_step": 1}}, console)
     assert "refused messages: none" in console.export_text()
+
+
+def test_the_table_names_the_excluded_drones_by_reason_at_terminal_width() -> None:
+    step = {"step": 2, "decided": 7, "max_error_m": 1.0, "median_error_m": 1.0}
+    step |= {"wrong_decisions": 0, "outliers": [5, 7]}
+    step["exclusions"] = [[5, "strikes"], [7, "strikes"], [3, "equivocation"]]
+    summary = {
+        "mission_id": "m",
+        "steps": [step],
+        "honest_total": 7,
+        "honest_finished": 7,
+        "success": True,
+        "outcome": "success",
+        "wrong_decisions": 0,
+        "error_bound_m": 1.0,
+        "rejections": {},
+    }
+    console = Console(record=True, width=80)
+    print_table(summary, console)
+    text = console.export_text()
+    assert "5,7 (strikes);" in text and "(equivocation)" in text
+    assert "…" not in text  # wrapped, never cut short
