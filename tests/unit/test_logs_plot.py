@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import pytest
 from rich.console import Console
@@ -194,7 +195,7 @@ def test_the_table_shows_routine_drops_apart_from_refusals() -> None:
 
 
 def test_the_table_names_the_excluded_drones_by_reason_at_terminal_width() -> None:
-    step = {"step": 2, "decided": 7, "max_error_m": 1.0, "median_error_m": 1.0}
+    step: dict[str, Any] = {"step": 2, "decided": 7, "max_error_m": 1.0, "median_error_m": 1.0}
     step |= {"wrong_decisions": 0, "outliers": [5, 7]}
     step["exclusions"] = [[5, "strikes"], [7, "strikes"], [3, "equivocation"]]
     summary = {
