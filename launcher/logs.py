@@ -75,9 +75,7 @@ class DroneLog:
         handler = _HANDLERS.get(str(obj["event"]))
         if handler is not None:
             handler(self, obj)
-        # An `excluded` line names the excluded peer in "drone": the logger's own id
-        # comes from any other line.
-        if self.drone is None and obj["event"] != "excluded" and obj.get("drone") is not None:
+        if self.drone is None and obj.get("drone") is not None:  # every line names its logger
             self.drone = DroneId(int(obj["drone"]))
         if obj.get("t_wall") is not None:
             self.last_wall = float(obj["t_wall"])
