@@ -81,6 +81,8 @@ def zenoh_config(
         raise ConfigError(f"zenoh mode must be one of {', '.join(MODES)}, not {mode!r}")
     if not lease_s > 0:
         raise ConfigError(f"lease must be positive, got {lease_s}")
+    for endpoint in (*connect, *listen):
+        _check_endpoint(endpoint)
     config = _load(config_file)
     default = zenoh.Config()
     ours: dict[str, Any] = {
@@ -133,6 +135,15 @@ def _load(config_file: Path | None) -> zenoh.Config:
         return zenoh.Config.from_file(str(config_file))
     except zenoh.ZError as err:
         raise ConfigError(f"--zenoh-config {config_file}: {err}") from None
+
+
+def _check_endpoint(endpoint: str) -> None:
+    """Refuse an endpoint without a protocol in our words; zenoh's error quotes its sources."""
+    protocol, _, address = endpoint.partition("/")
+    if not protocol.replace("-", "").isalnum() or not address:  # unixsock-stream/... too
+        raise ConfigError(
+            f"endpoint {endpoint!r} must be <protocol>/<address>, e.g. tcp/127.0.0.1:7447"
+        )
 
 
 def _insert(config: zenoh.Config, key: str, json5: str) -> None:

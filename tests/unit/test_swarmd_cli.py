@@ -87,6 +87,8 @@ def test_clue_of_another_mission(
         ("--start-wait", "-3", "--start-wait"),
         ("--mode", "router", "--mode"),
         ("--vehicle", "warp", "unknown backend 'warp'"),
+        ("--zenoh-connect", "bogus", "endpoint 'bogus' must be <protocol>/<address>"),
+        ("--zenoh-listen", "/127.0.0.1:7447", "must be <protocol>/<address>"),
     ],
 )
 def test_bad_values(
