@@ -1,8 +1,8 @@
 """Real swarms on this machine: consensus latency against bare Zenoh fan-in, RSS, start-up.
 
-    python benchmarks/swarm.py [--quick] [--sizes 10,25,50,100] [--rounds 20]
+    python benchmarks/swarm.py [--quick] [--sizes 10,25,50,100] [--rounds 20] [--waypoints 5]
 
-For every N (d = 3, K = 5 waypoints, no zombies) it
+For every N (d = 3, K = 5 waypoints unless `--waypoints` says otherwise, no zombies) it
   1. plans a mission and flies it with `swarm run` (a router and N `swarmd`
      processes), at the time scale `TIME_SCALES` gives for N, while an observer
      session records when each Reveal reaches the router's side. The step-consensus
@@ -18,7 +18,9 @@ For every N (d = 3, K = 5 waypoints, no zombies) it
   3. samples every drone process's peak RSS (VmHWM), PSS and private dirty memory
      (/proc/<pid>/smaps_rollup) while it runs, and takes the launcher's start-up time
      from summary.json (invocation until every drone has logged `start`).
-It prints one JSON document. `--quick` flies N = 10 only, with 2 waypoints.
+It prints one JSON document. `--quick` flies N = 10 only, with 2 waypoints. Each step is
+one consensus sample, so comparing two versions of the code wants more waypoints than
+the issue's five: a p50 of five samples moves by 10-30 % between runs of the same code.
 """
 
 from __future__ import annotations
@@ -74,11 +76,17 @@ RUN_TIMEOUT_S = 900.0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     if args.fanin_worker:
         return fanin_worker(args)
-    sizes = [10] if args.quick else [int(n) for n in args.sizes.split(",")]
-    waypoints = 2 if args.quick else 5
+    try:
+        sizes = [10] if args.quick else [int(n) for n in args.sizes.split(",")]
+    except ValueError:
+        parser.error(f"--sizes wants comma-separated integers, not {args.sizes!r}")
+    if min(sizes) < 4 or args.waypoints < 1 or args.rounds < 1:  # 4: d + 1 drones in 3-D
+        parser.error("every size must be at least 4, and --waypoints and --rounds at least 1")
+    waypoints = 2 if args.quick else args.waypoints
     rounds = 5 if args.quick else args.rounds
     with tempfile.TemporaryDirectory(prefix="geoswarm-bench-") as work:
         results = []
@@ -96,6 +104,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--quick", action="store_true", help="N = 10 only, 2 waypoints")
     parser.add_argument("--sizes", default="10,25,50,100", help="comma-separated N")
     parser.add_argument("--rounds", type=int, default=20, help="fan-in rounds per N")
+    parser.add_argument(
+        "--waypoints", type=int, default=5, help="steps per mission: one sample each"
+    )
     parser.add_argument("--seed", type=int, default=1)
     # Internal: one fan-in process (see fanin_worker).
     parser.add_argument("--fanin-worker", action="store_true", help=argparse.SUPPRESS)
