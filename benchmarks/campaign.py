@@ -15,11 +15,12 @@ Prints one JSON document. Run: `.venv/bin/python benchmarks/campaign.py`.
 
 from __future__ import annotations
 
+import argparse
 import json
 import platform
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 
 import numpy as np
@@ -207,8 +208,10 @@ def _fly_all(
     }
 
 
-def main() -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     """Measure and print the figures as JSON."""
+    # No options; a parser all the same, so a mistyped flag is refused, not ignored.
+    argparse.ArgumentParser(description=__doc__.split("\n")[0]).parse_args(argv)
     figures = {
         "python": platform.python_version(),
         "numpy": np.__version__,

@@ -17,7 +17,7 @@ import timeit
 from collections.abc import Callable, Sequence
 from functools import partial
 
-from swarmd.codec import Decoder, encode
+from swarmd.codec import MAX_DRONES, Decoder, encode
 from swarmd.core.messages import (
     Decide,
     DroneId,
@@ -70,6 +70,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--drones", type=int, default=101)
     parser.add_argument("--repeat", type=int, default=2000)
     args = parser.parse_args(argv)
+    if not 1 <= args.drones <= MAX_DRONES or args.repeat < 1:
+        parser.error(f"--drones must be 1 to {MAX_DRONES} and --repeat at least 1")
     result = {
         "benchmark": "codec",
         "drones": args.drones,

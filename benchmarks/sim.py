@@ -375,6 +375,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, help="processes (default: cpus; 1 with --quick)")
     parser.add_argument("--loss-sweep", action="store_true", help="add liveness against loss")
     args = parser.parse_args(argv)
+    for flag, value in (("--missions", args.missions), ("--workers", args.workers)):
+        if value is not None and value < 1:
+            parser.error(f"{flag} must be at least 1, not {value}")
     effort = QUICK if args.quick else FULL
     if args.missions is not None:
         effort = dataclasses.replace(effort, missions=max(args.missions, effort.sims_per_plan))

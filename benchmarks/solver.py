@@ -536,6 +536,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=2026)
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error(f"--workers must be at least 1, not {args.workers}")
     effort = QUICK if args.quick else FULL
     figures = run_benchmark(effort, args.seed, args.workers, args.quick)
     json.dump(figures, sys.stdout, indent=2)

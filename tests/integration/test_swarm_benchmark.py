@@ -41,22 +41,3 @@ def test_quick_benchmark_prints_every_figure() -> None:
     assert run["rss_anon_mib"]["max"] <= run["rss_mib"]["max"]
     assert run["startup_s"] > 0
 
-
-@pytest.mark.parametrize(
-    ("flags", "needle"),
-    [
-        (["--sizes", "10,x"], "comma-separated integers"),
-        (["--sizes", "3"], "at least 4"),
-        (["--waypoints", "0"], "--waypoints"),
-        (["--rounds", "0"], "--rounds"),
-    ],
-)
-def test_bad_flags_are_refused_before_anything_runs(
-    flags: list[str], needle: str, capsys: pytest.CaptureFixture[str]
-) -> None:
-    from benchmarks import swarm
-
-    with pytest.raises(SystemExit) as exit_:
-        swarm.main(flags)
-    assert exit_.value.code == 2
-    assert needle in capsys.readouterr().err

@@ -1,0 +1,32 @@
+"""Every benchmark script refuses a bad flag with exit 2 before it measures anything."""
+
+from __future__ import annotations
+
+import importlib
+
+import pytest
+
+
+@pytest.mark.parametrize(
+    ("script", "flags", "needle"),
+    [
+        ("solver", ["--workers", "0"], "--workers must be at least 1"),
+        ("sim", ["--missions", "0"], "--missions must be at least 1"),
+        ("sim", ["--workers", "-2"], "--workers must be at least 1"),
+        ("codec", ["--drones", "0"], "--drones must be 1 to 256"),
+        ("codec", ["--repeat", "0"], "--repeat at least 1"),
+        ("campaign", ["--bogus"], "unrecognized arguments: --bogus"),
+        ("swarm", ["--sizes", "10,x"], "comma-separated integers"),
+        ("swarm", ["--sizes", "3"], "at least 4"),
+        ("swarm", ["--waypoints", "0"], "--waypoints"),
+        ("swarm", ["--rounds", "0"], "--rounds"),
+    ],
+)
+def test_a_bad_flag_is_refused_with_exit_2(
+    script: str, flags: list[str], needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    module = importlib.import_module(f"benchmarks.{script}")
+    with pytest.raises(SystemExit) as exit_:
+        module.main(flags)
+    assert exit_.value.code == 2
+    assert needle in capsys.readouterr().err
