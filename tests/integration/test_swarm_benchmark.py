@@ -40,4 +40,3 @@ def test_quick_benchmark_prints_every_figure() -> None:
     assert run["rss_file_mib"]["max"] <= run["rss_mib"]["max"]
     assert run["rss_anon_mib"]["max"] <= run["rss_mib"]["max"]
     assert run["startup_s"] > 0
-
