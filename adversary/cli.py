@@ -3,32 +3,45 @@
     swarm-adversary zombie --manifest DIR/manifest.json --clue DIR/clues/drone-<i>.json
                            --strategy NAME [--from-step S] [--coalition 3,5] [--seed N]
                            [every `swarmd` flag: --zenoh-connect, --log, --time-scale, ...]
+    swarm-adversary emitter --manifest DIR/manifest.json --kind jam|spoof --id NAME
+                            --pos E,N[,U] --range M [--drift DE,DN[,DU] --max M]
+                            [--for S] [--period S] [--zenoh-connect ENDPOINT ...]
 
 `zombie` is a compromised insider: the real drone daemon (`swarmd.daemon.Daemon`)
 with its real clue and key, whose outgoing messages pass through a lying behaviour
 (`adversary.zombie.ZombieHook`). `--coalition` lists every colluding zombie of the
 run (this one included); they agree on their lie over Zenoh. Exit codes are the
 daemon's: 0 finished, 1 aborted, 2 bad usage or input, 128 + N after signal N.
+
+`emitter` is a GNSS jammer or spoofer (`adversary.emitter`): an outsider with no key,
+acting on the drones' receivers through the simulated RF environment. It switches
+itself off before it exits: 0 after `--for` seconds, 128 + N after signal N.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import traceback
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 import swarmd.without_openssl  # noqa: F401 - before numpy.random imports hashlib
 from adversary.behaviours import BEHAVIOURS, Coalition
+from adversary.emitter import broadcast, build_emitter
 from adversary.zombie import ZombieHook
 from swarmd import cli as swarmd_cli
 from swarmd.core.messages import DroneId
 from swarmd.daemon import EXIT_CRASHED
 from swarmd.errors import ConfigError, SwarmError
 from swarmd.mission import Clue, Manifest, load_clue, load_manifest, protocol_params
+from swarmd.transport import keys
+from swarmd.transport.zenoh_bus import publisher_session, zenoh_config
+from swarmd.vehicle import rf
 
 EXIT_USAGE = 2
 
@@ -49,6 +62,30 @@ def build_parser() -> argparse.ArgumentParser:
         "--coalition", help="comma-separated ids of every colluding zombie (default: alone)"
     )
     zombie.add_argument("--seed", type=int, help="the coalition's RNG seed (default: random)")
+    emitter = sub.add_parser(
+        "emitter",
+        help="a GNSS jammer or spoofer acting on the drones' receivers",
+        description="Run a GNSS jammer or spoofer until --for runs out or a signal.",
+    )
+    emitter.add_argument("--manifest", type=Path, required=True, help="the mission's manifest")
+    emitter.add_argument("--kind", required=True, choices=rf.KINDS)
+    emitter.add_argument("--id", dest="emitter_id", required=True, help="a name, e.g. jam-1")
+    emitter.add_argument(
+        "--pos", required=True, help="ENU metres, e.g. --pos=-120,40 (the '=' lets it start with -)"
+    )
+    emitter.add_argument("--range", dest="range_m", type=float, required=True, help="metres")
+    emitter.add_argument(
+        "--drift", help="spoof: m/s (ENU) at which it pulls a captive away, e.g. --drift=-2,0"
+    )
+    emitter.add_argument(
+        "--max", dest="max_offset_m", type=float, default=0.0, help="spoof: offset cap, m"
+    )
+    emitter.add_argument("--for", dest="duration_s", type=float, help="wall s, then off")
+    emitter.add_argument("--period", type=float, default=0.25, help="wall s between repeats")
+    emitter.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
+    emitter.add_argument("--mode", choices=("client", "peer"), default="client")
+    emitter.add_argument("--no-multicast", action="store_true")
+    emitter.add_argument("--zenoh-config", type=Path, help="zenoh JSON5 config; its keys win")
     return parser
 
 
@@ -56,6 +93,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Parse, validate and run; returns the exit code (see the module docstring)."""
     try:
         own, rest = build_parser().parse_known_args(argv)
+        if own.command == "emitter":
+            if rest:
+                raise ConfigError(f"unrecognized arguments: {' '.join(rest)}")
+            return run_emitter(own)
         daemon_args = swarmd_cli.build_parser().parse_args(rest)
         swarmd_cli.check_args(daemon_args)
         manifest = load_manifest(daemon_args.manifest)
@@ -95,6 +136,44 @@ def run_zombie(args: argparse.Namespace, manifest: Manifest, clue: Clue, hook: Z
     except Exception:
         traceback.print_exc()  # our own bug: loud, with the daemon's crash code
         return EXIT_CRASHED
+
+
+def run_emitter(args: argparse.Namespace) -> int:
+    """Check the flags, then broadcast until done; the exit code (see the module doc)."""
+    for flag, value in (("--period", args.period), ("--for", args.duration_s)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"{flag} must be a positive number of seconds, got {value}")
+    if not args.manifest.is_file():
+        raise ConfigError(f"--manifest {args.manifest}: no such file")
+    if args.zenoh_config is not None and not args.zenoh_config.is_file():
+        raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
+    manifest = load_manifest(args.manifest)
+    emitter = build_emitter(
+        manifest,
+        emitter_id=args.emitter_id,
+        kind=args.kind,
+        pos=args.pos,
+        range_m=args.range_m,
+        drift=args.drift,
+        max_offset_m=args.max_offset_m,
+    )
+    config = zenoh_config(
+        args.mode,
+        connect=args.zenoh_connect,
+        config_file=args.zenoh_config,
+        multicast=False if args.no_multicast else None,
+    )
+    with publisher_session(config) as put:
+        signals = swarmd_cli.catch_signals()
+        broadcast(
+            put,
+            keys.gnss_emitter(manifest.mission_id, emitter.emitter_id),
+            emitter,
+            period_s=args.period,
+            duration_s=args.duration_s,
+            should_stop=lambda: bool(signals),
+        )
+    return 128 + signals[0] if signals else 0
 
 
 def _coalition(text: str | None, drones: int) -> set[DroneId]:

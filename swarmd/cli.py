@@ -135,7 +135,7 @@ def run_drone(
         )
         # Only now: a signal while the session is still opening just ends the process,
         # which has nothing to close yet (and should not sit out the open timeout).
-        signals = _catch_signals()
+        signals = catch_signals()
         try:
             daemon = Daemon(
                 manifest,
@@ -153,7 +153,7 @@ def run_drone(
         log.close()
 
 
-def _catch_signals() -> list[int]:
+def catch_signals() -> list[int]:
     """SIGINT and SIGTERM only append to the returned list; the loop sees it and exits."""
     caught: list[int] = []
 

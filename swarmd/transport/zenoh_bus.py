@@ -32,7 +32,7 @@ import json
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -122,6 +122,28 @@ def router_session(config: zenoh.Config) -> Iterator[list[str]]:
         if isinstance(endpoints, dict):  # zenoh's per-mode default
             endpoints = endpoints.get("router", [])
         yield [str(e) for e in endpoints]
+    finally:
+        session.close()  # type: ignore[no-untyped-call]
+
+
+@contextlib.contextmanager
+def publisher_session(config: zenoh.Config) -> Iterator[Callable[[str, bytes], None]]:
+    """A session that only publishes (no token, no subscriber), while the block runs;
+    yields `put(key, payload)`. For processes that are not drones, such as the GNSS
+    emitters of `swarm-adversary emitter`. Raises TransportError if it cannot open."""
+    try:
+        session = zenoh.open(config)
+    except zenoh.ZError as err:
+        raise TransportError(f"cannot open a zenoh session: {err}") from None
+
+    def put(key: str, payload: bytes) -> None:
+        try:
+            session.put(key, payload)
+        except zenoh.ZError as err:
+            raise TransportError(f"publish on {key}: {err}") from None
+
+    try:
+        yield put
     finally:
         session.close()  # type: ignore[no-untyped-call]
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import signal
 import socket
@@ -266,6 +267,56 @@ def test_router_killed_mid_mission_is_restarted(
     assert_safe(summary)
 
 
+def lonely_point(mission: Path, step: int) -> tuple[int, list[float], float]:
+    """The drone whose point at `step` (true waypoint + its clue) is farthest from every
+    other drone's, that point, and the distance to the nearest other."""
+    truth = json.loads((mission / "truth.json").read_text())
+    base = truth["waypoints_enu_m"][step - 1]
+    points = {}
+    for clue_file in (mission / "clues").iterdir():
+        clue = json.loads(clue_file.read_text())
+        offset = clue["steps"][step]["offset_enu_m"]
+        points[int(clue["drone_id"])] = [b + o for b, o in zip(base, offset, strict=True)]
+
+    def nearest(drone: int) -> float:
+        return min(math.dist(points[drone], p) for d, p in points.items() if d != drone)
+
+    drone = max(points, key=nearest)
+    return drone, points[drone], nearest(drone)
+
+
+def test_a_jammed_drone_withdraws_and_the_others_decide_without_it(
+    mission_2d: Path, tmp_path: Path, runs: Runs
+) -> None:
+    mission = copy_mission(mission_2d, tmp_path / "jam")
+    victim, point, clearance = lonely_point(mission, step=1)
+    reach = 15.0  # the decided waypoint is within a few metres of the true one
+    assert clearance > 3 * reach, "the planned geometry no longer leaves room for one jammer"
+    run = runs.start(mission)
+    wait_until(run.started, START_S, "every drone to start")
+    router = next(p for p in run.processes() if p["role"] == "router")
+    endpoint = router["argv"][router["argv"].index("--listen") + 1]
+    argv = [sys.executable, "-m", "adversary.cli", "emitter", "--kind", "jam", "--id", "jam-1"]
+    argv += ["--manifest", str(mission / "manifest.json"), "--pos=" + ",".join(map(str, point))]
+    argv += ["--range", str(reach), "--zenoh-connect", endpoint, "--no-multicast"]
+    jammer = subprocess.Popen(argv, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        code, summary = run.finish()
+    finally:
+        jammer.send_signal(signal.SIGTERM)
+        jammer_code = jammer.wait(timeout=15)
+    assert jammer_code == 128 + signal.SIGTERM, jammer.stderr.read() if jammer.stderr else ""
+    assert code == 0, summary["outcome"]
+    assert_safe(summary)
+    withdrew = [
+        (e["step"], e["reason"]) for e in log_events(mission, victim) if e["event"] == "withdrew"
+    ]
+    assert withdrew == [(1, "no_fix")]  # jammed at step 1 only: its other points are clear
+    assert summary["honest_finished"] == summary["honest_total"] == 7
+    others = [d for d in range(7) if d != victim]
+    assert all(not any(e["event"] == "withdrew" for e in log_events(mission, d)) for d in others)
+
+
 def test_ctrl_c_leaves_no_process_and_no_port(mission_2d: Path, tmp_path: Path, runs: Runs) -> None:
     mission = copy_mission(mission_2d, tmp_path / "ctrlc")
     run = runs.start(mission, "--zombies", "1", "--strategy", "random")
@@ -310,6 +361,14 @@ def test_bad_input_to_swarm_run_is_exit_2(
 
 
 ZOMBIE = ["zombie", "--strategy", "collude", "--manifest", "{m}/manifest.json", "--clue", "{c}"]
+JAMMER = ["emitter", "--kind", "jam", "--id", "j", "--range", "5"]
+JAMMER += ["--manifest", "{m}/manifest.json", "--pos", "1,2"]
+
+
+def swap(argv: list[str], flag: str, value: str) -> list[str]:
+    """`argv` with the value after `flag` replaced."""
+    at = argv.index(flag) + 1
+    return [*argv[:at], value, *argv[at + 1 :]]
 
 
 @pytest.mark.parametrize(
@@ -325,6 +384,17 @@ ZOMBIE = ["zombie", "--strategy", "collude", "--manifest", "{m}/manifest.json", 
         [*ZOMBIE, "--time-scale", "-3"],
         [*ZOMBIE[:4], "{m}/truth.json", *ZOMBIE[5:]],
         [*ZOMBIE[:6], "{m}/clues/nonexistent.json"],
+        ["emitter", "--kind", "jam", "--id", "j", "--pos", "1,2", "--range", "5"],
+        swap(JAMMER, "--pos", "1,2,3"),  # a 3-D point in a 2-D mission
+        swap(JAMMER, "--range", "-5"),
+        [*JAMMER, "--drift", "1,1"],  # a jammer does not drift
+        [*JAMMER, "--for", "0"],
+        [*JAMMER, "--period", "nan"],
+        [*JAMMER, "--bogus"],
+        swap(JAMMER, "--kind", "spoof"),  # a spoofer needs --drift
+        swap(JAMMER, "--id", "a/b"),
+        swap(JAMMER, "--manifest", "{m}/truth.json"),
+        [*JAMMER, "--zenoh-connect", "bogus"],
     ],
 )
 def test_bad_input_to_swarm_adversary_is_exit_2(
