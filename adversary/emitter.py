@@ -17,22 +17,12 @@ import math
 import time
 from collections.abc import Callable
 
+from swarmd.config import comma_floats
 from swarmd.errors import ConfigError
 from swarmd.mission import Manifest
 from swarmd.vehicle import rf
 
 Put = Callable[[str, bytes], None]
-
-
-def parse_vector(flag: str, text: str, dim: int) -> tuple[float, ...]:
-    """'120,-40' -> (120.0, -40.0): exactly `dim` finite numbers, or a ConfigError."""
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise ConfigError(f"{flag} wants {dim} comma-separated numbers, got {text!r}") from None
-    if len(values) != dim or not all(math.isfinite(v) for v in values):
-        raise ConfigError(f"{flag} wants {dim} comma-separated finite numbers, got {text!r}")
-    return values
 
 
 def build_emitter(
@@ -61,10 +51,10 @@ def build_emitter(
     return rf.Emitter(
         emitter_id=emitter_id,
         kind="jam" if kind == "jam" else "spoof",
-        pos_enu_m=parse_vector("--pos", pos, manifest.dim),
+        pos_enu_m=comma_floats("--pos", pos, manifest.dim),
         range_m=range_m,
         on=True,
-        drift_enu_m_s=() if drift is None else parse_vector("--drift", drift, manifest.dim),
+        drift_enu_m_s=() if drift is None else comma_floats("--drift", drift, manifest.dim),
         max_offset_m=max_offset_m,
     )
 

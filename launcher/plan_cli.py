@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from launcher.plan import PlanRequest, plan_mission, write_mission
+from swarmd.config import comma_floats
 from swarmd.errors import ConfigError
 from swarmd.geodesy import geodetic_to_enu
 from swarmd.mission import Origin
@@ -69,9 +70,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def request_from_args(args: argparse.Namespace) -> PlanRequest:
-    origin = Origin(*_floats(args.origin, 3, "--origin"))
+    origin = Origin(*comma_floats("--origin", args.origin, 3))
     path = _read_path(args.path, args.dim, origin) if args.path else None
-    launch = _floats(args.launch, args.dim, "--launch") if args.launch else None
+    launch = comma_floats("--launch", args.launch, args.dim) if args.launch else None
     return PlanRequest(
         drones=args.drones,
         dim=args.dim,
@@ -100,16 +101,6 @@ def _faults(text: str) -> int | None:
         return int(text)
     except ValueError:
         raise ConfigError(f"--faults must be an integer or 'auto', got {text!r}") from None
-
-
-def _floats(text: str, count: int, flag: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise ConfigError(f"{flag} must be {count} comma-separated numbers, got {text!r}") from None
-    if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise ConfigError(f"{flag} must be {count} finite comma-separated numbers, got {text!r}")
-    return values
 
 
 def _read_path(path: Path, dim: int, origin: Origin) -> tuple[tuple[float, ...], ...]:

@@ -85,6 +85,18 @@ def write_json_atomic(path: Path, data: object, *, mode: int = 0o644) -> None:
         raise
 
 
+def comma_floats(flag: str, text: str, count: int) -> tuple[float, ...]:
+    """A flag's '120,-40' as (120.0, -40.0): exactly `count` finite numbers, or a
+    ConfigError naming the flag."""
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ConfigError(f"{flag} must be {count} comma-separated numbers, got {text!r}") from None
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"{flag} must be {count} finite comma-separated numbers, got {text!r}")
+    return values
+
+
 def _convert(hint: Any, value: object, path: str) -> Any:
     origin = get_origin(hint)
     if origin in (typing.Union, types.UnionType):
