@@ -27,14 +27,16 @@ import sys
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
 import swarmd.without_openssl  # noqa: F401 - before numpy.random imports hashlib
 from adversary.behaviours import BEHAVIOURS, Coalition
-from adversary.emitter import broadcast, build_emitter
+from adversary.emitter import broadcast, check_emitter
 from adversary.zombie import ZombieHook
 from swarmd import cli as swarmd_cli
+from swarmd.config import comma_floats
 from swarmd.core.messages import DroneId
 from swarmd.daemon import EXIT_CRASHED
 from swarmd.errors import ConfigError, SwarmError
@@ -148,14 +150,18 @@ def run_emitter(args: argparse.Namespace) -> int:
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
     manifest = load_manifest(args.manifest)
-    emitter = build_emitter(
+    drift = () if args.drift is None else comma_floats("--drift", args.drift, manifest.dim)
+    kind: Literal["jam", "spoof"] = "jam" if args.kind == "jam" else "spoof"
+    emitter = check_emitter(
+        rf.Emitter(
+            args.emitter_id,
+            kind,
+            comma_floats("--pos", args.pos, manifest.dim),
+            args.range_m,
+            drift_enu_m_s=drift,
+            max_offset_m=args.max_offset_m,
+        ),
         manifest,
-        emitter_id=args.emitter_id,
-        kind=args.kind,
-        pos=args.pos,
-        range_m=args.range_m,
-        drift=args.drift,
-        max_offset_m=args.max_offset_m,
     )
     config = zenoh_config(
         args.mode,

@@ -16,8 +16,10 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 
-from swarmd.config import comma_floats
+from swarmd.config import load_file
 from swarmd.errors import ConfigError
 from swarmd.mission import Manifest
 from swarmd.vehicle import rf
@@ -25,38 +27,59 @@ from swarmd.vehicle import rf
 Put = Callable[[str, bytes], None]
 
 
-def build_emitter(
-    manifest: Manifest,
-    *,
-    emitter_id: str,
-    kind: str,
-    pos: str,
-    range_m: float,
-    drift: str | None,
-    max_offset_m: float,
-) -> rf.Emitter:
-    """The emitter the flags describe, checked against the mission; ConfigError if not."""
-    if kind not in rf.KINDS:
-        raise ConfigError(f"--kind must be one of {', '.join(rf.KINDS)}, not {kind!r}")
-    if not 0 < len(emitter_id) <= 64 or not emitter_id.isprintable() or "/" in emitter_id:
-        raise ConfigError("--id must be 1 to 64 printable characters, without '/'")
-    if not (math.isfinite(range_m) and range_m > 0):
-        raise ConfigError(f"--range must be a positive number of metres, got {range_m}")
-    if not (math.isfinite(max_offset_m) and max_offset_m >= 0):
-        raise ConfigError(f"--max must be a non-negative number of metres, got {max_offset_m}")
-    if kind == "jam" and (drift is not None or max_offset_m):
-        raise ConfigError("--drift and --max are for a spoofer (--kind spoof)")
-    if kind == "spoof" and drift is None:
-        raise ConfigError("a spoofer needs --drift: how fast (m/s, ENU) it pulls a drone away")
-    return rf.Emitter(
-        emitter_id=emitter_id,
-        kind="jam" if kind == "jam" else "spoof",
-        pos_enu_m=comma_floats("--pos", pos, manifest.dim),
-        range_m=range_m,
-        on=True,
-        drift_enu_m_s=() if drift is None else comma_floats("--drift", drift, manifest.dim),
-        max_offset_m=max_offset_m,
-    )
+@dataclass(frozen=True)
+class EmitterFile:
+    """A `swarm run --emitters` file (JSON or TOML): {"emitters": [{...}, ...]}, each
+    entry with the fields of `rf.Emitter` (`emitter_id`, `kind`, `pos_enu_m`, `range_m`,
+    and for a spoofer `drift_enu_m_s` and optionally `max_offset_m`)."""
+
+    emitters: tuple[rf.Emitter, ...]
+
+
+def load_emitters(path: Path, manifest: Manifest) -> tuple[rf.Emitter, ...]:
+    """The emitters of an --emitters file, each checked; ConfigError naming the bad one."""
+    emitters = load_file(EmitterFile, path).emitters
+    ids = [e.emitter_id for e in emitters]
+    if len(set(ids)) != len(ids):
+        raise ConfigError(f"{path}: emitter ids must be distinct, got {ids}")
+    try:
+        return tuple(check_emitter(e, manifest) for e in emitters)
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}") from None
+
+
+def check_emitter(emitter: rf.Emitter, manifest: Manifest) -> rf.Emitter:
+    """`emitter` if it fits the mission and makes sense; ConfigError saying why not."""
+    e = emitter
+    if not 0 < len(e.emitter_id) <= 64 or not e.emitter_id.isprintable() or "/" in e.emitter_id:
+        raise ConfigError(f"emitter id {e.emitter_id!r}: 1 to 64 printable characters, no '/'")
+    where = f"emitter {e.emitter_id}"
+    if e.kind not in rf.KINDS:
+        raise ConfigError(f"{where}: kind must be one of {', '.join(rf.KINDS)}, not {e.kind!r}")
+    if not e.on:
+        raise ConfigError(f"{where}: starts switched on (it switches itself off on exit)")
+    for name, vector in (("position", e.pos_enu_m), ("drift", e.drift_enu_m_s or e.pos_enu_m)):
+        if len(vector) != manifest.dim or not all(math.isfinite(x) for x in vector):
+            raise ConfigError(f"{where}: {name} must be {manifest.dim} finite numbers (ENU)")
+    if not (math.isfinite(e.range_m) and e.range_m > 0):
+        raise ConfigError(f"{where}: range must be a positive number of metres, got {e.range_m}")
+    if not (math.isfinite(e.max_offset_m) and e.max_offset_m >= 0):
+        raise ConfigError(f"{where}: max offset must be >= 0 metres, got {e.max_offset_m}")
+    if e.kind == "jam" and (e.drift_enu_m_s or e.max_offset_m):
+        raise ConfigError(f"{where}: a drift and a max offset are for a spoofer")
+    if e.kind == "spoof" and not e.drift_enu_m_s:
+        raise ConfigError(f"{where}: a spoofer needs a drift (m/s, ENU) to pull drones away")
+    return emitter
+
+
+def emitter_flags(emitter: rf.Emitter) -> list[str]:
+    """The `swarm-adversary emitter` flags that describe `emitter` (for the launcher)."""
+    flags = ["--kind", emitter.kind, "--id", emitter.emitter_id, "--range", repr(emitter.range_m)]
+    flags.append("--pos=" + ",".join(repr(x) for x in emitter.pos_enu_m))
+    if emitter.kind == "spoof":
+        flags.append("--drift=" + ",".join(repr(x) for x in emitter.drift_enu_m_s))
+        flags += ["--max", repr(emitter.max_offset_m)]
+    return flags
 
 
 def broadcast(

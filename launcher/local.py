@@ -34,8 +34,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
+from adversary.emitter import emitter_flags
 from swarmd.core.messages import DroneId
 from swarmd.errors import TransportError
+from swarmd.vehicle import rf
 
 TERM_GRACE_S = 3.0
 READY_POLL_S = 0.05
@@ -215,6 +217,7 @@ class SwarmSpec:
     seed: int = 0
     drone_nice: int = DRONE_NICE
     zenoh_config: Path | None = None
+    emitters: tuple[rf.Emitter, ...] = ()  # GNSS jammers and spoofers, one process each
     python: str = sys.executable
 
 
@@ -229,7 +232,8 @@ class Swarm:
         self.peer_ports: list[int] = []
 
     def start(self) -> None:
-        """Start the router and wait until it listens, then every drone and zombie."""
+        """Start the router and wait until it listens, then every drone and zombie, then
+        the emitters (which repeat their state, so drones that join later still hear it)."""
         if self.spec.topology == "router":
             self.router_port = free_ports(1)[0]
             self.router = self._start_router()
@@ -237,6 +241,8 @@ class Swarm:
             self.peer_ports = free_ports(self.spec.drones)
         for i in range(self.spec.drones):
             self.drones[DroneId(i)] = self._start_drone(DroneId(i))
+        for emitter in self.spec.emitters:
+            self._start_emitter(emitter)
 
     def tend(self) -> Child | None:
         """Restart the router if it died; returns the new router child, if any."""
@@ -289,6 +295,22 @@ class Swarm:
         out = s.log_dir / f"drone-{int(drone)}.out"
         name = f"drone-{int(drone)}"
         return self.supervisor.spawn(name, role, argv, out, drone, nice=s.drone_nice)
+
+    def _start_emitter(self, emitter: rf.Emitter) -> Child:
+        s = self.spec
+        argv = [s.python, "-m", "adversary.cli", "emitter", "--manifest", str(s.manifest_path)]
+        argv += [*emitter_flags(emitter), "--no-multicast"]
+        if s.topology == "router":
+            assert self.router_port is not None
+            argv += ["--mode", "client", "--zenoh-connect", endpoint(self.router_port)]
+        else:  # a peer of the first drones, as the drones are of each other
+            argv += ["--mode", "peer"]
+            for port in self.peer_ports[:PEER_SEEDS]:
+                argv += ["--zenoh-connect", endpoint(port)]
+        if s.zenoh_config is not None:
+            argv += ["--zenoh-config", str(s.zenoh_config)]
+        name = f"emitter-{emitter.emitter_id}"
+        return self.supervisor.spawn(name, "emitter", argv, s.log_dir / f"{name}.out")
 
     def _transport_flags(self, drone: DroneId) -> list[str]:
         if self.spec.topology == "router":

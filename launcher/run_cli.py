@@ -34,12 +34,13 @@ import numpy as np
 from rich.console import Console
 
 from adversary.behaviours import BEHAVIOURS
+from adversary.emitter import load_emitters
 from launcher import plot
 from launcher.local import Child, Interrupted, Supervisor, Swarm, SwarmSpec
 from launcher.logs import DroneLog, LogTail
 from launcher.report import print_table, summarize
 from launcher.run_view import ProgressView
-from swarmd.config import write_json_atomic
+from swarmd.config import to_mapping, write_json_atomic
 from swarmd.core.messages import DroneId
 from swarmd.errors import ConfigError
 from swarmd.mission import Manifest, Truth, load_manifest, load_truth
@@ -66,6 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, help="wall s before the run is stopped")
     parser.add_argument(
         "--zenoh-config", type=Path, help="zenoh JSON5 config for every process (TLS, auth...)"
+    )
+    parser.add_argument(
+        "--emitters", type=Path, help="JSON/TOML file of GNSS jammers and spoofers to start"
     )
     parser.add_argument("--json", action="store_true", help="print summary.json instead of a table")
 
@@ -110,6 +114,9 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         raise ConfigError(f"--timeout must be positive, got {args.timeout}")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
+    if args.emitters is not None and not args.emitters.is_file():
+        raise ConfigError(f"--emitters {args.emitters}: no such file")
+    emitters = () if args.emitters is None else load_emitters(args.emitters, manifest)
     picked = np.random.default_rng(args.seed).choice(n, size=args.zombies, replace=False)
     return SwarmSpec(
         manifest_path=args.mission / "manifest.json",
@@ -124,6 +131,7 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         lease_s=args.lease,
         seed=args.seed,
         zenoh_config=args.zenoh_config.resolve() if args.zenoh_config else None,
+        emitters=emitters,
     )
 
 
@@ -271,6 +279,7 @@ def _config(spec: SwarmSpec) -> dict[str, Any]:
         "topology": spec.topology,
         "time_scale": spec.time_scale,
         "seed": spec.seed,
+        "emitters": [to_mapping(e) for e in spec.emitters],
     }
 
 

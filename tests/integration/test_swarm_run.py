@@ -292,20 +292,10 @@ def test_a_jammed_drone_withdraws_and_the_others_decide_without_it(
     victim, point, clearance = lonely_point(mission, step=1)
     reach = 15.0  # the decided waypoint is within a few metres of the true one
     assert clearance > 3 * reach, "the planned geometry no longer leaves room for one jammer"
-    run = runs.start(mission)
-    wait_until(run.started, START_S, "every drone to start")
-    router = next(p for p in run.processes() if p["role"] == "router")
-    endpoint = router["argv"][router["argv"].index("--listen") + 1]
-    argv = [sys.executable, "-m", "adversary.cli", "emitter", "--kind", "jam", "--id", "jam-1"]
-    argv += ["--manifest", str(mission / "manifest.json"), "--pos=" + ",".join(map(str, point))]
-    argv += ["--range", str(reach), "--zenoh-connect", endpoint, "--no-multicast"]
-    jammer = subprocess.Popen(argv, stderr=subprocess.PIPE, start_new_session=True)
-    try:
-        code, summary = run.finish()
-    finally:
-        jammer.send_signal(signal.SIGTERM)
-        jammer_code = jammer.wait(timeout=15)
-    assert jammer_code == 128 + signal.SIGTERM, jammer.stderr.read() if jammer.stderr else ""
+    jammer = {"emitter_id": "jam-1", "kind": "jam", "pos_enu_m": point, "range_m": reach}
+    emitters = tmp_path / "emitters.json"
+    emitters.write_text(json.dumps({"emitters": [jammer]}))
+    code, summary = runs.start(mission, "--emitters", str(emitters)).finish()
     assert code == 0, summary["outcome"]
     assert_safe(summary)
     withdrew = [
@@ -314,7 +304,11 @@ def test_a_jammed_drone_withdraws_and_the_others_decide_without_it(
     assert withdrew == [(1, "no_fix")]  # jammed at step 1 only: its other points are clear
     assert summary["honest_finished"] == summary["honest_total"] == 7
     others = [d for d in range(7) if d != victim]
-    assert all(not any(e["event"] == "withdrew" for e in log_events(mission, d)) for d in others)
+    assert not any(e["event"] == "withdrew" for d in others for e in log_events(mission, d))
+    [process] = [p for p in summary["processes"] if p["role"] == "emitter"]
+    assert process["name"] == "emitter-jam-1" and process["stopped_by_launcher"]
+    assert process["exit_code"] == 128 + signal.SIGTERM  # it switched itself off first
+    assert summary["config"]["emitters"][0]["emitter_id"] == "jam-1"
 
 
 def test_ctrl_c_leaves_no_process_and_no_port(mission_2d: Path, tmp_path: Path, runs: Runs) -> None:
@@ -349,6 +343,7 @@ def test_ctrl_c_leaves_no_process_and_no_port(mission_2d: Path, tmp_path: Path, 
         ["run", "{m}", "--strategy", "nonsense"],
         ["run", "{m}", "--topology", "mesh"],
         ["run", "{m}", "--timeout", "-1"],
+        ["run", "{m}", "--emitters", "/nonexistent/emitters.json"],
         ["demo", "--time-scale", "x"],
     ],
 )
@@ -357,6 +352,33 @@ def test_bad_input_to_swarm_run_is_exit_2(
 ) -> None:
     assert cli.main([a.replace("{m}", str(mission_2d)) for a in argv]) == 2
     assert capsys.readouterr().err.strip()  # one clear line, no traceback
+    assert not (mission_2d / "results" / "processes.json").exists()
+
+
+JAM = {"emitter_id": "j", "kind": "jam", "pos_enu_m": [1.0, 2.0], "range_m": 5.0}
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        ("not json", "not valid json"),
+        ('{"emitters": [{"emitter_id": "j"}]}', "kind"),
+        (json.dumps({"emitters": [JAM | {"on": False}]}), "starts switched on"),
+        (json.dumps({"emitters": [JAM | {"colour": "red"}]}), "colour"),
+        (json.dumps({"emitters": [JAM | {"pos_enu_m": [1.0, 2.0, 3.0]}]}), "position must be 2"),
+        (json.dumps({"emitters": [JAM | {"kind": "spoof"}]}), "needs a drift"),
+        (json.dumps({"emitters": [JAM | {"range_m": 0}]}), "range must be a positive"),
+        (json.dumps({"emitters": [JAM, JAM]}), "distinct"),
+    ],
+)
+def test_a_bad_emitters_file_is_exit_2_before_anything_starts(
+    content: str, needle: str, mission_2d: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "emitters.json"
+    path.write_text(content)
+    assert cli.main(["run", str(mission_2d), "--emitters", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1, err
     assert not (mission_2d / "results" / "processes.json").exists()
 
 
