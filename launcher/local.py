@@ -299,24 +299,20 @@ class Swarm:
     def _start_emitter(self, emitter: rf.Emitter) -> Child:
         s = self.spec
         argv = [s.python, "-m", "adversary.cli", "emitter", "--manifest", str(s.manifest_path)]
-        argv += [*emitter_flags(emitter), "--no-multicast"]
-        if s.topology == "router":
-            assert self.router_port is not None
-            argv += ["--mode", "client", "--zenoh-connect", endpoint(self.router_port)]
-        else:  # a peer of the first drones, as the drones are of each other
-            argv += ["--mode", "peer"]
-            for port in self.peer_ports[:PEER_SEEDS]:
-                argv += ["--zenoh-connect", endpoint(port)]
+        argv += [*emitter_flags(emitter), "--no-multicast", *self._transport_flags(None)]
         if s.zenoh_config is not None:
             argv += ["--zenoh-config", str(s.zenoh_config)]
         name = f"emitter-{emitter.emitter_id}"
         return self.supervisor.spawn(name, "emitter", argv, s.log_dir / f"{name}.out")
 
-    def _transport_flags(self, drone: DroneId) -> list[str]:
+    def _transport_flags(self, drone: DroneId | None) -> list[str]:
+        """How a drone (or, for None, an emitter, which listens nowhere) joins the run."""
         if self.spec.topology == "router":
             assert self.router_port is not None
             return ["--mode", "client", "--zenoh-connect", endpoint(self.router_port)]
-        flags = ["--mode", "peer", "--zenoh-listen", endpoint(self.peer_ports[drone])]
+        flags = ["--mode", "peer"]
+        if drone is not None:
+            flags += ["--zenoh-listen", endpoint(self.peer_ports[drone])]
         seeds = [i for i in range(min(PEER_SEEDS + 1, self.spec.drones)) if i != drone]
         for i in seeds[:PEER_SEEDS]:
             flags += ["--zenoh-connect", endpoint(self.peer_ports[i])]
