@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import traceback
 from collections.abc import Sequence
@@ -116,7 +115,7 @@ def build_hook(manifest: Manifest, clue: Clue, own: argparse.Namespace) -> Zombi
     if not 0 <= own.from_step < manifest.waypoints:
         raise ConfigError(f"--from-step must be in [0, {manifest.waypoints - 1}]")
     members = _coalition(own.coalition, manifest.drones) | {me}
-    seed = own.seed if own.seed is not None else int.from_bytes(os.urandom(8)) >> 1
+    seed = own.seed if own.seed is not None else swarmd_cli.random_seed()
     coalition = Coalition(
         frozenset(members),
         protocol_params(manifest),

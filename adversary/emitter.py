@@ -51,8 +51,11 @@ def load_emitters(path: Path, manifest: Manifest) -> tuple[rf.Emitter, ...]:
 def check_emitter(emitter: rf.Emitter, manifest: Manifest) -> rf.Emitter:
     """`emitter` if it fits the mission and makes sense; ConfigError saying why not."""
     e = emitter
-    if not 0 < len(e.emitter_id) <= 64 or not e.emitter_id.isprintable() or "/" in e.emitter_id:
-        raise ConfigError(f"emitter id {e.emitter_id!r}: 1 to 64 printable characters, no '/'")
+    ok_id = 0 < len(e.emitter_id) <= rf.MAX_ID_CHARS and e.emitter_id.isprintable()
+    if not ok_id or "/" in e.emitter_id:  # it is a key segment too
+        raise ConfigError(
+            f"emitter id {e.emitter_id!r}: 1 to {rf.MAX_ID_CHARS} printable characters, no '/'"
+        )
     where = f"emitter {e.emitter_id}"
     if e.kind not in rf.KINDS:
         raise ConfigError(f"{where}: kind must be one of {', '.join(rf.KINDS)}, not {e.kind!r}")

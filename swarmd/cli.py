@@ -117,7 +117,7 @@ def run_drone(
     `args` are this parser's; a zombie passes its hook and the coalition's key
     expression in `extra_subscriptions` (its samples reach `outgoing.observe`)."""
     me = DroneId(clue.drone_id)
-    vehicle = make_vehicle(args.vehicle, spec_for(manifest, clue.drone_id, _seed()))
+    vehicle = make_vehicle(args.vehicle, spec_for(manifest, clue.drone_id, random_seed()))
     config = zenoh_config(
         args.mode,
         connect=args.zenoh_connect,
@@ -165,8 +165,10 @@ def catch_signals() -> list[int]:
     return caught
 
 
-def _seed() -> int:
-    return int.from_bytes(os.urandom(8)) >> 1  # the vehicle's noise; nobody reproduces it
+def random_seed() -> int:
+    """A fresh 63-bit seed from the OS, for what nobody needs to reproduce (a vehicle's
+    noise, a coalition's lies); not through `secrets`, which would bring in OpenSSL."""
+    return int.from_bytes(os.urandom(8)) >> 1
 
 
 if __name__ == "__main__":

@@ -29,6 +29,7 @@ import msgpack
 
 RF_VERSION = 1
 MAX_RF_BYTES = 512
+MAX_ID_CHARS = 64
 KINDS = ("jam", "spoof")
 _KEYS = ("v", "id", "kind", "pos", "range", "on", "drift", "max")
 
@@ -82,7 +83,7 @@ def decode(raw: bytes) -> Emitter:
         raise RFFormatError("bad_keys")
     if body["v"] != RF_VERSION or type(body["v"]) is not int:
         raise RFFormatError("bad_version")
-    if type(body["id"]) is not str or not 0 < len(body["id"]) <= 64:
+    if type(body["id"]) is not str or not 0 < len(body["id"]) <= MAX_ID_CHARS:
         raise RFFormatError("bad_id")
     if body["kind"] not in KINDS or type(body["on"]) is not bool:
         raise RFFormatError("bad_kind")
