@@ -9,7 +9,9 @@ time, now = (monotonic() - t0) · time_scale, then in this order:
   2. the vehicle: `poll(now)` gives `Arrived`/`Fix` events (stamped when they happened);
   3. the bus: every drained sample is routed by key. RF-environment samples go to the
      vehicle. Protocol frames for a step the core has finished are dropped by key and
-     counted here as `stale_step` (evidence excepted). The rest are decoded and
+     counted here as `stale_step` (evidence excepted; the Decides of the step just
+     left are held until the drone is at its next point: `_set_aside`). The rest are
+     decoded and
      authenticated by our MAC tag (a rejection is fed as `Rejected`, so the core counts
      it by reason), and the envelopes inside an Evidence are decoded with their
      signatures and fed as `Received(relayed=True)`, as in `launcher.sim`; anything
@@ -65,7 +67,9 @@ EXIT_FINISHED = 0
 EXIT_ABORTED = 1
 EXIT_CRASHED = 70  # EX_SOFTWARE: our own bug; the traceback is on stderr
 _EVIDENCE = keys.phase_segment(Kind.EVIDENCE)
+_DECIDE = keys.phase_segment(Kind.DECIDE)
 MAX_WAIT_S = 0.05  # wall: the longest the loop sleeps, so signals are seen promptly
+LEFT_DECIDES_PER_DRONE = 4  # held Decides of the step left (an honest drone sends one per attempt)
 
 
 @dataclass(frozen=True)
@@ -136,6 +140,8 @@ class Daemon:
         self._next_telemetry = 0.0
         self._shut = False
         self._stale_dropped = 0  # frames dropped by key (`_stale`), before the core
+        # Decides for the step just left, checked only once we have flown off (`_left`).
+        self._left_decides: list[tuple[str, bytes]] = []
 
     # ---- the loop -------------------------------------------------------------------------
 
@@ -185,6 +191,7 @@ class Daemon:
         for event in self.vehicle.poll(now):
             self._feed(event)
         self._receive_all(self.bus.drain(), now)
+        self._check_left_decides(now)
         self._fire_timers(now)
         deadline = self.node.next_deadline()
         if deadline is not None and now >= deadline:
@@ -265,15 +272,32 @@ class Daemon:
             self.log.write("membership", now, alive=sorted(int(d) for d in alive))
             self._feed(ev.Membership(now, alive))
 
-    def _receive_all(self, samples: list[tuple[str, bytes]], now: float) -> None:
+    def _receive_all(
+        self, samples: list[tuple[str, bytes]], now: float, *, defer: bool = True
+    ) -> None:
         """Decode one drain's samples and feed the core all of them at once."""
         events: list[ev.Event] = []
         for key, payload in samples:
-            self._receive(key, payload, now, events)
+            self._receive(key, payload, now, events, defer=defer)
         if events:
             self._apply(self.node.handle_all(events), now)
 
-    def _receive(self, key: str, payload: bytes, now: float, events: list[ev.Event]) -> None:
+    def _check_left_decides(self, now: float) -> None:
+        """Hand the core the Decides of the step we left once we are at our next point.
+
+        They can no longer change where we fly, only expose an equivocation (a `seen`
+        digest unlike ours makes the core relay our copy), and that need not be done
+        while peers are still solving the step: on a shared machine it would take their
+        CPU. Arriving comes before measuring, so it is still done before the next
+        commitments go out."""
+        if not self._left_decides or self.node.phase is Phase.FLY:
+            return
+        waiting, self._left_decides = self._left_decides, []
+        self._receive_all(waiting, now, defer=False)
+
+    def _receive(
+        self, key: str, payload: bytes, now: float, events: list[ev.Event], *, defer: bool = True
+    ) -> None:
         if key.startswith(self._prefix_rf):
             try:
                 self.vehicle.sense_rf(rf.decode(payload), now)
@@ -284,8 +308,7 @@ class Daemon:
             if self.outgoing is not None:
                 self.outgoing.observe(key, payload, None, now)
             return
-        if self.outgoing is None and self._stale(key):
-            self._stale_dropped += 1  # not the core's business: nothing it holds changes
+        if self._set_aside(key, payload, now, events, defer=defer):
             return
         try:
             message, envelope = self.decoder.decode_frame(payload, self.macs)
@@ -307,15 +330,33 @@ class Daemon:
                     continue
                 events.append(ev.Received(now, quoted, inner, relayed=True))
 
-    def _stale(self, key: str) -> bool:
-        """Whether `key` names a message for a step the core has finished, which it
-        would drop as `stale_step` once decoded. Most of a step's Decides arrive after
-        their receiver moved on, and at n = 100 decoding them is a tenth of its work.
-        Evidence is always decoded: a proof excludes its accused whatever the step.
-        The key is only the sender's claim; an honest sender's is always true, and a
-        frame filed under a wrong key is one its receivers may ignore."""
+    def _set_aside(
+        self, key: str, payload: bytes, now: float, events: list[ev.Event], *, defer: bool
+    ) -> bool:
+        """Whether a frame is not decoded now, judged by its key alone.
+
+        Frames for a step the core has finished are dropped and counted as `stale_step`:
+        nothing the core holds would change. Evidence is always decoded, since a proof
+        excludes its accused whatever the step. Decides for the step just left are held
+        for `_check_left_decides`. The key is only the sender's claim; an honest
+        sender's is always true, and a frame filed under a wrong key is one its
+        receivers may ignore. A hook (an adversary's) sees every frame."""
         slot = keys.step_and_phase(self.mission, key)
-        return slot is not None and slot[0] < self.node.step and slot[1] != _EVIDENCE
+        if self.outgoing is not None or slot is None or slot[1] == _EVIDENCE:
+            return False
+        step, phase = slot
+        if step >= self.node.step:
+            return False
+        if step == self.node.step - 1 and phase == _DECIDE:
+            if not defer:
+                return False
+            if len(self._left_decides) < LEFT_DECIDES_PER_DRONE * len(self.roster):
+                self._left_decides.append((key, payload))
+            else:
+                events.append(ev.Rejected(now, "buffer_full"))
+            return True
+        self._stale_dropped += 1
+        return True
 
     def _feed(self, event: ev.Event) -> None:
         self._apply(self.node.handle(event), event.now)

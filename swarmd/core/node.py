@@ -15,8 +15,10 @@ For each step s (and each retry `attempt` of it) a drone walks these phases:
            reveal deadline passes. In plain mode this is the only collection phase,
            bounded by the commit deadline, and the reveal goes out at once.
   DECIDE   solve (swarmd.core.geometry) with threshold T_s = f_s + m*_s + 1.
-           Decided: publish it and wait until T_s matching decisions or the decide
-           deadline. No decision: publish an abstention and, at the deadline, HOLD.
+           Decided: publish it and fly on at once (the certificate makes our own
+           decision the truth; waiting for peers' would change nothing but the
+           time). No decision: publish an abstention, adopt if peers' decisions
+           allow (below), and otherwise HOLD at the decide deadline.
   HOLD     wait retry_hold_s, then retry the step (attempt + 1); after max_retries
            failed attempts, ABORT (return to launch). Never follow a guess.
 
@@ -26,7 +28,8 @@ decided than the paper's bound of liars could forge (so at least one is honest).
 Evidence: two different signed messages from one sender for the same (step, attempt,
 phase) prove equivocation: the sender is excluded at once and the proof published.
 Decisions list digests of the reveals they used; a mismatch with ours makes us relay
-our copy, so whoever holds the other copy can prove the equivocation. Outliers get
+our copy, so whoever holds the other copy can prove the equivocation. Decisions for
+the step we have just left are still checked so, against the round we kept for it. Outliers get
 strikes; strike_limit strikes exclude locally. Bad peer input is counted by reason
 and dropped: it never raises.
 """
@@ -116,6 +119,7 @@ class Node:
     phase_since: float = 0.0
     fixes: list[tuple[float, ...]] = field(default_factory=list)
     round: Round = field(default_factory=lambda: Round(0, 0, 0.0))
+    left_round: Round | None = None  # the round of the step we last moved on from
     decisions: dict[DroneId, Decide] = field(default_factory=dict)
     own_decision: Decide | None = None
     alive: frozenset[DroneId] = frozenset()
@@ -216,6 +220,9 @@ class Node:
         where = self._placement(msg)
         if where == "now":
             self._route(msg, event)
+        elif where == "left":
+            assert isinstance(msg, Decide)
+            self._check_seen(msg)
         elif where == "later":
             self._hold_for_later(event)
         else:
@@ -226,6 +233,8 @@ class Node:
         h = msg.header
         if isinstance(msg, Decide | Evidence) and h.step == self.step:
             return "now"  # decisions from any attempt count; evidence is timeless
+        if isinstance(msg, Decide) and h.step == self.step - 1:
+            return "left"  # too late to follow, not to check what it saw
         if h.step < self.step or (h.step == self.step and h.attempt < self.attempt):
             return "stale_step"
         if h.step > self.step + 1:
@@ -300,13 +309,15 @@ class Node:
     def _check_seen(self, msg: Decide) -> None:
         """Relay our copy of any reveal the decider saw differently."""
         h = msg.header
-        if (h.step, h.attempt) != (self.round.step, self.round.attempt):
+        matching = [r for r in (self.round, self.left_round) if r is not None]
+        r = next((r for r in matching if (r.step, r.attempt) == (h.step, h.attempt)), None)
+        if r is None:
             return
         # Not us: we know what we sent, and nobody can forge our signature.
-        for drone in self.round.seen_differently(msg.seen, h.sender, self.me):
-            if drone not in self.round.notices_sent:
-                self.round.notices_sent.add(drone)
-                envelope = self.round.reveals[drone][1]
+        for drone in r.seen_differently(msg.seen, h.sender, self.me):
+            if drone not in r.notices_sent:
+                r.notices_sent.add(drone)
+                envelope = r.reveals[drone][1]
                 self._publish(Evidence(self._header(self.step), drone, (envelope,)))
 
     def _exclude(self, drone: DroneId, reason: str) -> None:
@@ -460,37 +471,32 @@ class Node:
             max_outliers=p.fault_budget_at(self.step, self._live_count()),
         )
         if isinstance(result, Solution):
-            self._decide(result, ids)
+            own = self._decide(result, ids)
+            self._move_on(now, own.waypoint_enu_m, own.inliers, own.outliers, adopted=False)
         else:
             self._abstain(result.reason.value)
-        if self.own_decision is None:
             self._try_adopt(now)
 
-    def _decide(self, result: Solution, ids: list[DroneId]) -> None:
+    def _decide(self, result: Solution, ids: list[DroneId]) -> Decide:
         inliers = tuple(ids[i] for i in result.inliers)
         outliers = tuple(ids[i] for i in result.outliers)
         seen = pack_seen((d, self.round.reveal_digest(d) or b"") for d in ids if d != self.me)
         waypoint = tuple(float(x) for x in result.waypoint)
-        self.own_decision = Decide(self._header(self.step), waypoint, inliers, outliers, seen)
-        self.decisions[self.me] = self.own_decision
-        self._publish(self.own_decision)
+        decision = Decide(self._header(self.step), waypoint, inliers, outliers, seen)
+        self.own_decision = self.decisions[self.me] = decision
+        self._publish(decision)
         for drone in outliers:
             self._strike(drone)
+        return decision
 
     def _abstain(self, reason: str) -> None:
         self._publish(Abstain(self._header(self.step), reason))
         self._out.append(ev.Abstained(self.step, self.attempt, reason, *self.solved_with))
 
     def _poll_decide(self, now: float) -> None:
-        late = now >= self.phase_since + self.params.decide_timeout_s
-        own = self.own_decision
-        if own is not None:
-            need = self.params.threshold_at(self.step, self._live_count())
-            if late or (
-                len(self.decisions) >= need and len(self._agreeing(own.waypoint_enu_m)) >= need
-            ):
-                self._move_on(now, own.waypoint_enu_m, own.inliers, own.outliers, adopted=False)
-        elif late:
+        """Without a decision of our own (we abstained), wait for peers' until the
+        deadline. With one, `_solve` has already moved on."""
+        if now >= self.phase_since + self.params.decide_timeout_s:
             if self.attempt >= self.params.max_retries:
                 self._abort(now, f"no decision after {self.attempt + 1} attempts")
             else:
@@ -502,11 +508,6 @@ class Node:
         chosen = [d for s, d in self.decisions.items() if s in members]
         rows = np.array([d.waypoint_enu_m for d in chosen], dtype=np.float64)
         return chosen, rows.reshape(len(chosen), self.params.dim)
-
-    def _agreeing(self, waypoint: tuple[float, ...]) -> list[Decide]:
-        chosen, rows = self._member_decisions()
-        close = np.linalg.norm(rows - np.array(waypoint), axis=1) <= self.params.match_m
-        return [d for d, ok in zip(chosen, close, strict=True) if ok]
 
     def _try_adopt(self, now: float) -> None:
         """Follow a waypoint that more peers decided than liars could forge.
@@ -546,6 +547,7 @@ class Node:
             )
         )
         self.base = waypoint
+        self.left_round = self.round
         self._prune_records()
         if self.step + 1 >= self.params.steps:
             self._out.append(ev.FlyTo(waypoint, self.params.steps))

@@ -96,8 +96,10 @@ def test_an_equivocator_shows_in_the_exclusions(mission_dir: Path) -> None:
     argv = ["sim", str(mission_dir), "--zombies", "1", "--strategy", "equivocate"]
     assert main([*argv, "--loss", "0.0", "--json"]) == 0
     (liar,) = summary(mission_dir)["liars"]
-    first = summary(mission_dir)["steps"][0]["exclusions"]
-    assert [liar, "equivocation"] in first
+    # It lies from step 0. Drones that decided fly on at once, so the proof comes from
+    # the step-0 decisions they check while flying: in step 0 or step 1.
+    first, second = (step["exclusions"] for step in summary(mission_dir)["steps"][:2])
+    assert [liar, "equivocation"] in first + second
 
 
 def test_an_over_budget_run_that_aborts_exits_1(mission_dir: Path) -> None:

@@ -23,6 +23,7 @@ from swarmd.codec import encode, frame
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId, Evidence, Header, Message, Phase, Reveal, Withdraw
 from swarmd.core.node import Node
+from swarmd.core.node import Phase as NodePhase
 from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig, ExitStatus
 from swarmd.hooks import HookOutput, Post
@@ -286,7 +287,7 @@ def test_garbage_and_bad_rf_are_counted_by_reason_and_rf_reaches_the_vehicle(
     assert events(log_dir, 0, "aborted")
 
 
-def test_frames_for_a_finished_step_are_dropped_by_key_unless_they_are_evidence(
+def test_frames_for_a_finished_step_are_dropped_by_key_but_evidence_and_its_decides(
     planned: PlannedMission, network: FakeNetwork, log_dir: Path
 ) -> None:
     daemons = [make_daemon(planned, network, i, log_dir) for i in range(5)]
@@ -296,16 +297,25 @@ def test_frames_for_a_finished_step_are_dropped_by_key_unless_they_are_evidence(
         for d in daemons:
             d.turn()
         network.clock.now += max(min(d.wait_s() for d in daemons), 1e-3)
+    assert daemons[0].node.phase is NodePhase.FLY
     garbage = b"\xc1 not msgpack"
     before = daemons[0].rejections
-    outsider.publish(keys.message(mission, 0, Phase.DECIDE, DroneId(1)), garbage)
-    outsider.publish(keys.message(mission, 0, Phase.EVIDENCE, DroneId(1)), garbage)
+    for phase in (Phase.COMMIT, Phase.DECIDE, Phase.EVIDENCE):
+        outsider.publish(keys.message(mission, 0, phase, DroneId(1)), garbage)
     daemons[0].turn()
     outsider.up = False
     new = daemons[0].rejections - before
-    # Not decoded at all (no "malformed"), except the evidence, which excludes whatever
-    # the step it was proved in.
-    assert new["stale_step"] >= 1 and new["malformed"] == 1
+    # The commitment is not decoded at all (no "malformed"); the evidence is, at once,
+    # since a proof excludes whatever the step it was proved in. The Decide is held
+    # while the drone flies: it can only expose an equivocation now, not move anyone.
+    assert new["stale_step"] == 1 and new["malformed"] == 1
+    while daemons[0].node.phase is NodePhase.FLY:
+        for d in daemons:
+            d.turn()
+        network.clock.now += max(min(d.wait_s() for d in daemons), 1e-3)
+    # At its next point it is decoded (and refused) before the drone commits.
+    assert (daemons[0].rejections - before)["malformed"] == 2
+    assert daemons[0].node.phase is NodePhase.MEASURE
     assert set(fly(daemons, network.clock).values()) == {ExitStatus(0, "finished")}
 
 

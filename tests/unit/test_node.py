@@ -209,30 +209,25 @@ def test_a_clean_step_walks_every_phase_in_order() -> None:
         own_commit.digest
     )
     actions = []
-    for peer in PEERS:
+    for peer in PEERS[:-1]:
         actions += node.handle(rx(4.0, reveal(peer)))
+    assert phase(node) is Phase.REVEAL and not actions
+    # The last reveal: solve, publish the decision and fly on at once. Our own decision
+    # is the truth (the certificate), so peers' decisions could only delay us.
+    actions = node.handle(rx(4.0, reveal(PEERS[-1])))
     seen.append(node.phase)
     (own_decision,) = published(actions, Decide)
     assert np.allclose(own_decision.waypoint_enu_m, Q[0], atol=1e-6)
     assert set(own_decision.inliers) == set(range(N)) and own_decision.outliers == ()
-    # The barrier: our decision plus T - 1 = 3 matching peer decisions.
-    for peer in PEERS[:2]:
-        assert not of_type(node.handle(rx(5.0, decide(peer))), ev.Decided)
-    actions = node.handle(rx(5.1, decide(PEERS[2])))
-    seen.append(node.phase)
     (decided,) = of_type(actions, ev.Decided)
     assert isinstance(decided, ev.Decided) and not decided.adopted and decided.threshold == 4
-    assert seen == [
-        Phase.FLY,
-        Phase.MEASURE,
-        Phase.COMMIT,
-        Phase.REVEAL,
-        Phase.DECIDE,
-        Phase.FLY,
-    ]
+    assert seen == [Phase.FLY, Phase.MEASURE, Phase.COMMIT, Phase.REVEAL, Phase.FLY]
     assert node.step == 1
     target = tuple(q + o for q, o in zip(decided.waypoint_enu_m, offsets(ME)[1], strict=True))
     assert of_type(actions, ev.FlyTo) == [ev.FlyTo(target, 1)]
+    # Peers' decisions for the step we left are checked, not refused as stale.
+    assert node.handle(rx(5.0, decide(PEERS[0]))) == []
+    assert not rejected(node, "stale_step")
 
 
 def test_the_last_step_finishes_and_then_ignores_everything() -> None:
@@ -406,8 +401,8 @@ def test_f_plus_one_matching_decisions_are_adopted() -> None:
 def test_a_batch_that_completes_the_reveals_solves_before_adopting() -> None:
     # Fed one by one, the last reveal makes us solve and publish our own decision
     # before the peers' decisions behind it are read. Fed together (one drain of the
-    # bus) they must give the same: adopting instead would withhold our Decide, and
-    # the peers counting towards T would wait for it until their deadline.
+    # bus) they must give the same: adopting instead would withhold our Decide, which
+    # a peer that abstained may need in order to adopt.
     node = make_node()
     at = commit_round(node)
     nearby = (Q[0][0] + 1.0, Q[0][1])
@@ -415,10 +410,9 @@ def test_a_batch_that_completes_the_reveals_solves_before_adopting() -> None:
     batch += [rx(at, decide(1)), rx(at, decide(2, nearby))]
     actions = node.handle_all(batch)
     (own,) = published(actions, Decide)
-    assert own.header.sender == ME and not of_type(actions, ev.Decided)
-    assert phase(node) is Phase.DECIDE  # 3 of T = 4 matching decisions so far
-    (decided,) = of_type(node.handle(rx(at + 0.1, decide(3))), ev.Decided)
-    assert isinstance(decided, ev.Decided) and not decided.adopted
+    (decided,) = of_type(actions, ev.Decided)
+    assert own.header.sender == ME and isinstance(decided, ev.Decided) and not decided.adopted
+    assert node.step == 1
 
 
 def test_rival_decisions_are_not_adopted() -> None:
@@ -501,6 +495,22 @@ def test_a_decision_that_saw_another_reveal_makes_us_relay_ours_once() -> None:
     assert not node.excluded and node.step == 0  # a notice is not a proof
 
 
+def test_decisions_for_the_step_we_left_are_still_checked_for_equivocation() -> None:
+    node = make_node()
+    at = commit_round(node)
+    ours = reveal(2)
+    for peer in PEERS:
+        node.handle(rx(at, ours if peer == 2 else reveal(peer)))
+    assert node.step == 1  # decided and flying on
+    theirs = envelope_digest(envelope(reveal(2, pos=FAR)))
+    conflicting = replace(decide(1), seen=pack_seen([(DroneId(2), theirs)]))
+    (notice,) = published(node.handle(rx(at + 0.2, conflicting)), Evidence)
+    assert notice.accused == DroneId(2) and notice.envelopes == (envelope(ours),)
+    # Two decisions from one sender for the step left are an equivocation of their own.
+    (proof,) = published(node.handle(rx(at + 0.3, decide(1, FAR))), Evidence)
+    assert proof.accused == DroneId(1) and DroneId(1) in node.excluded
+
+
 # ---- steps and attempts ------------------------------------------------------------------------
 
 
@@ -569,7 +579,8 @@ def test_no_honest_input_is_ever_rejected_in_a_clean_step() -> None:
     at = commit_round(node)
     for peer in PEERS:
         node.handle(rx(at, reveal(peer)))
-    for peer in PEERS[:3]:  # with ours, T = 4 matching decisions: on to step 1
+    assert node.step == 1  # decided on the last reveal
+    for peer in PEERS:  # the peers' decisions for the step we left are checked, not refused
         node.handle(rx(at + 1, decide(peer)))
-    assert node.step == 1 and sum(node.rejections.values()) == 0
+    assert sum(node.rejections.values()) == 0
     assert not node.excluded and not node.strikes
