@@ -4,10 +4,10 @@
 
 For every N (d = 3, K = 5 waypoints unless `--waypoints` says otherwise, no zombies) it
   1. plans a mission and flies it with `swarm run` (a router and N `swarmd`
-     processes), at the time scale `TIME_SCALES` gives for N, while an observer
-     session records when each Reveal reaches the router's side. The step-consensus
-     latency is, per step, from the last honest Reveal seen (the last position
-     published) to the last honest `decided` line in the drones' logs;
+     processes), at the time scale `TIME_SCALES` gives for N. The step-consensus
+     latency is, per step, from the last honest `revealed` line (the last position
+     published, stamped by its publisher as the fan-in's publications are) to the last
+     honest `decided` line in the drones' logs;
   2. measures the bare fan-in on the same machine in the same run: N plain Python
      processes on the same bus code (`ZenohBus`, client mode, one router) publish one
      Reveal-sized message each at the same instant, `--rounds` times; the latency is
@@ -50,8 +50,6 @@ from swarmd import codec
 from swarmd.codec import Decoder
 from swarmd.core.messages import DroneId, Header, Phase, Reveal
 from swarmd.crypto import MAC_BYTES, PairwiseMacs, Signer
-from swarmd.errors import PeerMisbehaved
-from swarmd.mission import load_manifest
 from swarmd.transport import keys
 from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
 
@@ -141,7 +139,7 @@ def measure(n: int, waypoints: int, rounds: int, work: Path) -> dict[str, Any]:
 
 
 def fly(mission: Path, scale: float) -> dict[str, Any]:
-    """`swarm run` as a subprocess, with an observer on the router and an RSS sampler."""
+    """`swarm run` as a subprocess, with an RSS sampler."""
     argv = [sys.executable, "-m", "launcher.cli", "run", str(mission), "--json"]
     argv += ["--time-scale", str(scale)]
     # A file, not a pipe: the summary outgrows a pipe's buffer long before we read it.
@@ -149,15 +147,10 @@ def fly(mission: Path, scale: float) -> dict[str, Any]:
     with summary_out.open("wb") as out:
         launcher = subprocess.Popen(argv, stdout=out, stderr=subprocess.DEVNULL)
     peaks: dict[int, dict[str, int]] = {}
-    reveals: list[tuple[float, str, bytes]] = []
-    session = None
     try:
         deadline = time.monotonic() + RUN_TIMEOUT_S
         while launcher.poll() is None and time.monotonic() < deadline:
-            procs = _processes(mission)
-            if session is None and procs:
-                session = _observe(mission, procs, reveals)
-            for proc in procs:
+            for proc in _processes(mission):
                 if proc["role"] != "router":
                     _sample_memory(proc["pid"], peaks.setdefault(proc["pid"], {}))
             time.sleep(0.5)
@@ -166,8 +159,6 @@ def fly(mission: Path, scale: float) -> dict[str, Any]:
         if launcher.poll() is None:
             launcher.terminate()
             launcher.wait()
-        if session is not None:
-            session.close()  # type: ignore[no-untyped-call]
     summary = json.loads(summary_out.read_text())
     return {
         "success": summary["success"],
@@ -178,52 +169,24 @@ def fly(mission: Path, scale: float) -> dict[str, Any]:
         "startup_s": round(summary["startup_s"] or 0.0, 2),
         "wall_s": round(summary["wall_time_s"], 1),
         "mission_s": round(summary["mission_time_s"], 1),
-        "consensus_ms": _percentiles(consensus_latencies(mission, summary, reveals)),
+        "consensus_ms": _percentiles(consensus_latencies(mission, summary)),
         **{f"{kind}_mib": _spread([p.get(kind, 0) for p in peaks.values()]) for kind in MEMORY},
     }
 
 
-def _observe(
-    mission: Path, procs: list[dict[str, Any]], out: list[tuple[float, str, bytes]]
-) -> zenoh.Session:
-    router = next(p for p in procs if p["role"] == "router")
-    listen = router["argv"][router["argv"].index("--listen") + 1]
-    manifest = json.loads((mission / "manifest.json").read_text())
-    session = zenoh.open(zenoh_config("client", connect=[listen], multicast=False))
-
-    def on_sample(sample: zenoh.Sample) -> None:
-        # list.append only: the timestamp is what we want; decoding waits until the end.
-        out.append((time.time(), str(sample.key_expr), sample.payload.to_bytes()))
-
-    session.declare_subscriber(keys.all_messages(manifest["mission_id"]), on_sample)
-    return session
-
-
-def consensus_latencies(
-    mission: Path, summary: dict[str, Any], reveals: list[tuple[float, str, bytes]]
-) -> list[float]:
-    """Per step: last honest Reveal seen -> last honest `decided`, in ms."""
-    decoder = codec.Decoder.from_manifest(load_manifest(mission / "manifest.json"))
-    last_reveal: dict[tuple[int, int], float] = {}
-    for t_wall, key, payload in reveals:
-        if f"/{keys.phase_segment(Phase.REVEAL)}/" not in key:
-            continue
-        try:
-            message = decoder.decode(codec.unframe(payload, decoder.roster))
-        except (PeerMisbehaved, ValueError):
-            continue
-        if isinstance(message, Reveal):
-            slot = (message.header.step, message.header.attempt)
-            last_reveal[slot] = max(last_reveal.get(slot, 0.0), t_wall)
-    decided: dict[tuple[int, int], float] = {}
+def consensus_latencies(mission: Path, summary: dict[str, Any]) -> list[float]:
+    """Per step and attempt: last honest `revealed` -> last honest `decided`, in ms."""
+    last: dict[str, dict[tuple[int, int], float]] = {"revealed": {}, "decided": {}}
     honest = [p["drone"] for p in summary["processes"] if p["role"] == "drone"]
     for drone in honest:
         for line in (mission / "results" / "logs" / f"drone-{drone}.jsonl").open():
             event = json.loads(line)
-            if event["event"] == "decided":
+            if event["event"] in last:
                 slot = (event["step"], event["attempt"])
-                decided[slot] = max(decided.get(slot, 0.0), event["t_wall"])
-    return [1000 * (decided[s] - last_reveal[s]) for s in sorted(decided) if s in last_reveal]
+                seen = last[event["event"]]
+                seen[slot] = max(seen.get(slot, 0.0), event["t_wall"])
+    revealed, decided = last["revealed"], last["decided"]
+    return [1000 * (decided[s] - revealed[s]) for s in sorted(decided) if s in revealed]
 
 
 def _processes(mission: Path) -> list[dict[str, Any]]:

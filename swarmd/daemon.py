@@ -50,7 +50,7 @@ import numpy as np
 
 from swarmd import codec
 from swarmd.core import events as ev
-from swarmd.core.messages import DroneId, Evidence, Message, phase_of
+from swarmd.core.messages import DroneId, Evidence, Message, Reveal, phase_of
 from swarmd.core.messages import Phase as Kind
 from swarmd.core.node import Node, Phase
 from swarmd.crypto import PairwiseMacs, Signer
@@ -454,6 +454,9 @@ class Daemon:
         h = post.payload.header
         key = post.key or keys.message(self.mission, h.step, phase_of(post.payload), h.sender)
         self.bus.publish(key, codec.frame(codec.encode(post.payload, self.signer), self.macs))
+        if isinstance(post.payload, Reveal):
+            now = self.mission_time(self.clock())
+            self.log.write("revealed", now, step=h.step, attempt=h.attempt)
 
     def _key_of(self, frame: bytes) -> str:
         try:

@@ -6,6 +6,7 @@ seconds; 0 before the mission clock starts), `drone`, `event` and the event's fi
   start       mission_id, drone, pid, time_scale, roster, alive, waited_s
   phase       step, attempt, phase
   fly         step, target_enu_m
+  revealed    step, attempt   (our position went out: where a step's consensus starts)
   decided     step, attempt, waypoint_enu_m, inliers, outliers, adopted,
               reports [[id, [x, y(, z)]], ...], threshold
   abstained   step, attempt, reason, reports, threshold
@@ -51,6 +52,7 @@ EVENTS = frozenset(
         "start",
         "phase",
         "fly",
+        "revealed",
         "decided",
         "abstained",
         "withdrew",

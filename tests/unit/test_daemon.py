@@ -161,6 +161,10 @@ def test_five_daemons_fly_the_mission_and_every_decision_replays(
     for i in range(5):
         decided = events(log_dir, i, "decided")
         assert [r["step"] for r in decided] == [0, 1]
+        # When our position went out, per step: where the consensus latency starts.
+        revealed = events(log_dir, i, "revealed")
+        assert [(r["step"], r["attempt"]) for r in revealed] == [(0, 0), (1, 0)]
+        assert all(r["t_wall"] <= d["t_wall"] for r, d in zip(revealed, decided, strict=True))
         for r in decided:
             error_m = float(np.linalg.norm(np.subtract(r["waypoint_enu_m"], truth[r["step"]])))
             assert error_m < planned.manifest.error_bound_m
