@@ -275,12 +275,24 @@ class Daemon:
     def _receive_all(
         self, samples: list[tuple[str, bytes]], now: float, *, defer: bool = True
     ) -> None:
-        """Decode one drain's samples and feed the core all of them at once."""
-        events: list[ev.Event] = []
-        for key, payload in samples:
-            self._receive(key, payload, now, events, defer=defer)
-        if events:
-            self._apply(self.node.handle_all(events), now)
+        """Decode one drain's samples and feed the core all of them at once.
+
+        Peers' Decides for our current step go last, in a second batch: the core would
+        solve before adopting anyway, and once it has solved and moved on they are
+        Decides of the step it left, which wait (`_set_aside`) instead of being decoded
+        while peers are still solving."""
+        first: list[tuple[str, bytes]] = []
+        decides: list[tuple[str, bytes]] = []
+        current = (self.node.step, _DECIDE)
+        for sample in samples:
+            later = self.outgoing is None and self._slot(sample[0]) == current
+            (decides if later else first).append(sample)
+        for batch in (first, decides):
+            events: list[ev.Event] = []
+            for key, payload in batch:
+                self._receive(key, payload, now, events, defer=defer)
+            if events:
+                self._apply(self.node.handle_all(events), now)
 
     def _check_left_decides(self, now: float) -> None:
         """Hand the core the Decides of the step we left once we are at our next point.
@@ -341,7 +353,7 @@ class Daemon:
         for `_check_left_decides`. The key is only the sender's claim; an honest
         sender's is always true, and a frame filed under a wrong key is one its
         receivers may ignore. A hook (an adversary's) sees every frame."""
-        slot = keys.step_and_phase(self.mission, key)
+        slot = self._slot(key)
         if self.outgoing is not None or slot is None or slot[1] == _EVIDENCE:
             return False
         step, phase = slot
@@ -357,6 +369,10 @@ class Daemon:
             return True
         self._stale_dropped += 1
         return True
+
+    def _slot(self, key: str) -> tuple[int, str] | None:
+        """(step, phase segment) of a protocol frame's key; None for any other key."""
+        return keys.step_and_phase(self.mission, key)
 
     def _feed(self, event: ev.Event) -> None:
         self._apply(self.node.handle(event), event.now)

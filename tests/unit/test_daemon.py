@@ -323,6 +323,33 @@ def test_frames_for_a_finished_step_are_dropped_by_key_but_evidence_and_its_deci
     assert set(fly(daemons, network.clock).values()) == {ExitStatus(0, "finished")}
 
 
+def test_peers_decides_in_the_drain_that_completes_our_reveals_are_not_decoded_now(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    daemons = [make_daemon(planned, network, i, log_dir) for i in range(5)]
+    late, peers = daemons[0], daemons[1:]
+    while not late.node.round.revealed:
+        for d in daemons:
+            d.turn()
+        network.clock.now += max(min(d.wait_s() for d in daemons), 1e-3)
+    # Drone 0 has revealed, then falls behind (a busy core): its peers reveal and decide
+    # while its inbox fills up.
+    while any(p.node.step == 0 for p in peers):
+        for p in peers:
+            p.turn()
+        network.clock.now += 1e-3
+    inbox = late.bus.inbox  # type: ignore[attr-defined]
+    held = [k for k, _ in inbox if keys.step_and_phase(late.mission, k) == (0, "decide")]
+    assert len(held) == 4 and late.node.step == 0
+    late.turn()
+    # It solved on the reveals and moved on; the Decides wait until it reaches its next
+    # point, as Decides that arrive after it moved on do.
+    [decided] = events(log_dir, 0, "decided")
+    assert late.node.step == 1 and not decided["adopted"]
+    assert sorted(k for k, _ in late._left_decides) == sorted(held)
+    assert set(fly(daemons, network.clock).values()) == {ExitStatus(0, "finished")}
+
+
 def test_a_signed_envelope_needs_its_senders_tag_and_a_bad_quote_is_not_published(
     planned: PlannedMission, network: FakeNetwork, log_dir: Path
 ) -> None:
