@@ -58,10 +58,10 @@ def spheres_through(subsets_m: FloatArray) -> tuple[FloatArray, FloatArray, Bool
             axis=1,
         )
     else:
-        a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
-        bc, ca, ab = _cross(b, c), _cross(c, a), _cross(a, b)
-        det = np.einsum("ni,ni->n", a, bc)
-        numer = half_sq[:, 0:1] * bc + half_sq[:, 1:2] * ca + half_sq[:, 2:3] * ab
+        # Rows b×c, c×a, a×b of every subset at once (the adjugate's columns).
+        crosses = _cross(rel[:, _NEXT], rel[:, _AFTER_NEXT])
+        det = np.einsum("ni,ni->n", rel[:, 0], crosses[:, 0])
+        numer = np.einsum("ni,nij->nj", half_sq, crosses)
     scale = np.prod(np.linalg.norm(rel, axis=2), axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         ok = np.abs(det) > DEGENERACY_RATIO * scale
@@ -72,13 +72,12 @@ def spheres_through(subsets_m: FloatArray) -> tuple[FloatArray, FloatArray, Bool
     return centres, radii, ok
 
 
+_NEXT, _AFTER_NEXT = [1, 2, 0], [2, 0, 1]
+
+
 def _cross(u: FloatArray, w: FloatArray) -> FloatArray:
-    """Row-wise u × w for (N, 3) arrays (np.cross spends most of its time on axis checks)."""
-    out = np.empty_like(u)
-    out[:, 0] = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
-    out[:, 1] = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]
-    out[:, 2] = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
-    return out
+    """u × w along the last axis (np.cross spends most of its time on axis checks)."""
+    return np.asarray(u[..., _NEXT] * w[..., _AFTER_NEXT] - u[..., _AFTER_NEXT] * w[..., _NEXT])
 
 
 def sphere_through(points_m: npt.ArrayLike) -> Sphere | None:
@@ -117,7 +116,14 @@ def refit_geometric(points_m: FloatArray, start: Sphere) -> Sphere:
         if not dist.all():
             break
         np.divide(diff, dist[:, None], out=jacobian[:, :-1])
-        step = np.linalg.lstsq(jacobian, radius - dist, rcond=None)[0]
+        # The normal equations of a (d + 1)-column Jacobian: one small solve instead of
+        # an SVD. They are singular only when the points are (nearly) degenerate, and
+        # then the step is left to least squares, as before.
+        residual = radius - dist
+        try:
+            step = np.linalg.solve(jacobian.T @ jacobian, jacobian.T @ residual)
+        except np.linalg.LinAlgError:
+            step = np.linalg.lstsq(jacobian, residual, rcond=None)[0]
         centre, radius = centre + step[:-1], radius + float(step[-1])
         if math.sqrt(float(step @ step)) < 1e-9 * max(1.0, abs(radius)):
             break
@@ -156,8 +162,12 @@ def batched_kasa_waypoints(points: FloatArray, masks: BoolArray, unit: FloatArra
     design = np.hstack([2.0 * local, np.ones((len(local), 1))])
     target = np.einsum("ij,ij->i", local, local)
     weights = masks.astype(np.float64)
-    normal = np.einsum("kj,ja,jb->kab", weights, design, design)
-    rhs = np.einsum("kj,ja,j->ka", weights, design, target)
+    # Every mask's normal equations at once, as two matrix products (einsum over three
+    # operands does not reach BLAS and was most of this function's time).
+    size = design.shape[1]
+    outer = (design[:, :, None] * design[:, None, :]).reshape(len(design), size * size)
+    normal = (weights @ outer).reshape(len(masks), size, size)
+    rhs = weights @ (design * target[:, None])
     with np.errstate(invalid="ignore", divide="ignore"):
         ok = np.abs(np.linalg.det(normal)) > 1e-12
         safe = np.where(ok[:, None, None], normal, np.eye(normal.shape[1]))
