@@ -294,6 +294,14 @@ class Daemon:
             if events:
                 self._apply(self.node.handle_all(events), now)
 
+    def _quiet_left_decides(self, step: int) -> None:
+        """Flying to `step`'s point: the Decides of the step before, which arrive now by
+        the hundred, need not wake the loop (they wait for `_check_left_decides`
+        anyway). On two cores shared by a hundred drones, a loop turn for each one
+        took CPU from the peers still solving that step."""
+        if self.outgoing is None and step >= 1:
+            self.bus.quiet((keys.phase_prefix(self.mission, step - 1, Kind.DECIDE),))
+
     def _check_left_decides(self, now: float) -> None:
         """Hand the core the Decides of the step we left once we are at our next point.
 
@@ -384,6 +392,7 @@ class Daemon:
             if isinstance(action, ev.Publish):
                 self._publish(action.message, now)
             elif isinstance(action, ev.FlyTo):
+                self._quiet_left_decides(action.step)
                 self.vehicle.goto(action.target_enu_m)
                 self.log.write("fly", now, step=action.step, target_enu_m=list(action.target_enu_m))
             else:

@@ -23,6 +23,10 @@ class Bus(Protocol):
     def wait(self, timeout_s: float) -> None:
         """Block until something arrives or `timeout_s` passes."""
 
+    def quiet(self, prefixes: tuple[str, ...]) -> None:
+        """From now on, samples whose key starts with one of `prefixes` are queued
+        without ending a `wait`: the next drain picks them up, whenever that is."""
+
     def alive(self) -> frozenset[DroneId]:
         """Drones whose liveliness token is currently present (including our own)."""
 

@@ -19,6 +19,11 @@ def message(mission: str, step: int, phase: Phase, drone: DroneId) -> str:
     return f"{ROOT}/{mission}/s/{step}/{phase_segment(phase)}/{int(drone)}"
 
 
+def phase_prefix(mission: str, step: int, phase: Phase) -> str:
+    """What every `message` key of one step and phase starts with."""
+    return f"{ROOT}/{mission}/s/{step}/{phase_segment(phase)}/"
+
+
 def phase_segment(phase: Phase) -> str:
     """How `phase` is spelled in a `message` key."""
     return phase.name.lower()

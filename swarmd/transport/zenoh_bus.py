@@ -195,6 +195,7 @@ class ZenohBus:
         self.overflow = 0
         self._lock = threading.Lock()
         self._ready = threading.Event()
+        self._quiet: tuple[str, ...] = ()  # key prefixes queued without waking `wait`
         self._present: set[DroneId] = set()
         self._view: frozenset[DroneId] = frozenset({me})
         self._holding = False
@@ -256,7 +257,8 @@ class ZenohBus:
             if len(self.queue) == self.queue.maxlen:
                 self.overflow += 1  # the deque drops its oldest sample
             self.queue.append(item)
-        self._ready.set()
+        if not item[0].startswith(self._quiet):
+            self._ready.set()
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         drone = keys.drone_of_alive_key(str(sample.key_expr))
@@ -288,6 +290,9 @@ class ZenohBus:
     def wait(self, timeout_s: float) -> None:
         self._ready.wait(max(0.0, timeout_s))
         self._ready.clear()  # before the drain that follows, so no arrival is missed
+
+    def quiet(self, prefixes: tuple[str, ...]) -> None:
+        self._quiet = prefixes  # one reference swap: the callbacks read it unlocked
 
     def alive(self) -> frozenset[DroneId]:
         now = time.monotonic()

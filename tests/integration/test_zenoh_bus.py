@@ -132,6 +132,28 @@ def test_a_restarted_router_is_rejoined_by_every_client(
     print(f"\nrouter restart: pub/sub flows again {rejoined_s:.3f} s after the restart")
 
 
+def test_quiet_samples_are_queued_without_waking_the_loop(
+    procs: Processes, observers: Observers, mission: Path
+) -> None:
+    port, mid = free_port(), mission_id(mission)
+    procs.router("router", port)
+    sender, receiver = observers.open(mid, 0, port), observers.open(mid, 1, port)
+    wait_until(lambda: {0, 1} <= receiver.alive(), STARTUP_S, "both tokens")
+    assert_flows(sender, receiver, mid, b"warm-up")
+    time.sleep(1.0)  # the warm-up's last copies are in
+    receiver.wait(0.0)  # and no longer signalled
+    receiver.drain()
+    left = keys.message(mid, 0, Phase.DECIDE, DroneId(0))
+    receiver.quiet((keys.phase_prefix(mid, 0, Phase.DECIDE),))
+    sender.publish(left, b"held")
+    time.sleep(1.0)  # long enough for it to arrive
+    started = time.monotonic()
+    receiver.wait(2.0)  # not woken by it: the full timeout passes
+    assert time.monotonic() - started >= 1.9
+    assert (left, b"held") in receiver.drain()  # but it is queued for the next drain
+    assert_flows(sender, receiver, mid, b"any other key still wakes")
+
+
 def assert_flows(sender: ZenohBus, receiver: ZenohBus, mid: str, payload: bytes) -> None:
     """Publish until the receiver gets it (samples sent while reconnecting are lost)."""
     key = keys.message(mid, 0, Phase.COMMIT, DroneId(0))

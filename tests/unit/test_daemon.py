@@ -71,6 +71,7 @@ class FakeBus:
     up: bool = True
     closes: int = 0
     overflow: int = 0
+    quieted: tuple[str, ...] = ()
 
     def publish(self, key: str, payload: bytes) -> None:
         assert self.closes == 0, "published after close"
@@ -83,6 +84,9 @@ class FakeBus:
 
     def wait(self, timeout_s: float) -> None:
         self.network.clock.now += max(timeout_s, 1e-3)
+
+    def quiet(self, prefixes: tuple[str, ...]) -> None:
+        self.quieted = prefixes
 
     def alive(self) -> frozenset[DroneId]:
         return frozenset(d for d, b in self.network.buses.items() if b.up)
@@ -338,7 +342,8 @@ def test_peers_decides_in_the_drain_that_completes_our_reveals_are_not_decoded_n
         for p in peers:
             p.turn()
         network.clock.now += 1e-3
-    inbox = late.bus.inbox  # type: ignore[attr-defined]
+    assert isinstance(late.bus, FakeBus)
+    inbox = late.bus.inbox
     held = [k for k, _ in inbox if keys.step_and_phase(late.mission, k) == (0, "decide")]
     assert len(held) == 4 and late.node.step == 0
     late.turn()
@@ -347,6 +352,10 @@ def test_peers_decides_in_the_drain_that_completes_our_reveals_are_not_decoded_n
     [decided] = events(log_dir, 0, "decided")
     assert late.node.step == 1 and not decided["adopted"]
     assert sorted(k for k, _ in late._left_decides) == sorted(held)
+    # And the rest of step 0's Decides no longer wake its loop.
+    bus = late.bus
+    assert isinstance(bus, FakeBus)
+    assert bus.quieted == (keys.phase_prefix(late.mission, 0, Phase.DECIDE),)
     assert set(fly(daemons, network.clock).values()) == {ExitStatus(0, "finished")}
 
 
