@@ -139,8 +139,8 @@ class Daemon:
         self._shown: tuple[int, int, str] | None = None
         self._next_telemetry = 0.0
         self._shut = False
-        self._stale_dropped = 0  # frames dropped by key (`_stale`), before the core
-        # Decides for the step just left, checked only once we have flown off (`_left`).
+        self._stale_dropped = 0  # frames dropped by key (`_set_aside`), before the core
+        # Decides for the step just left, checked once we are at our next point.
         self._left_decides: list[tuple[str, bytes]] = []
 
     # ---- the loop -------------------------------------------------------------------------
