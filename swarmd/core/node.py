@@ -28,10 +28,10 @@ decided than the paper's bound of liars could forge (so at least one is honest).
 Evidence: two different signed messages from one sender for the same (step, attempt,
 phase) prove equivocation: the sender is excluded at once and the proof published.
 Decisions list digests of the reveals they used; a mismatch with ours makes us relay
-our copy, so whoever holds the other copy can prove the equivocation. Decisions for
-the step we have just left are still checked so, against the round we kept for it. Outliers get
-strikes; strike_limit strikes exclude locally. Bad peer input is counted by reason
-and dropped: it never raises.
+our copy, so whoever holds the other copy can prove the equivocation; decisions for
+the step we have just left are checked so too, against the round we kept for it.
+Outliers get strikes; strike_limit strikes exclude locally. Bad peer input is counted
+by reason and dropped: it never raises.
 """
 
 from __future__ import annotations
@@ -121,7 +121,6 @@ class Node:
     round: Round = field(default_factory=lambda: Round(0, 0, 0.0))
     left_round: Round | None = None  # the round of the step we last moved on from
     decisions: dict[DroneId, Decide] = field(default_factory=dict)
-    own_decision: Decide | None = None
     alive: frozenset[DroneId] = frozenset()
     excluded: set[DroneId] = field(default_factory=set)
     strikes: Counter[DroneId] = field(default_factory=Counter)
@@ -343,8 +342,7 @@ class Node:
             if not self._adoption_due:
                 return
             self._adoption_due = False
-            if self.own_decision is None:
-                self._try_adopt(now)
+            self._try_adopt(now)  # a drone that decided itself has moved on already
 
     def _poll_once(self, now: float) -> None:
         p, r = self.params, self.round
@@ -390,7 +388,7 @@ class Node:
         target = tuple(
             float(b + o) for b, o in zip(self.base, self.offsets[self.step], strict=True)
         )
-        self.attempt, self.decisions, self.own_decision = 0, {}, None
+        self.attempt, self.decisions = 0, {}
         self.arrived, self.fixes = False, []
         self.round = Round(self.step, 0, now)
         self._out.append(ev.FlyTo(target, self.step))
@@ -483,7 +481,6 @@ class Node:
         seen = pack_seen((d, self.round.reveal_digest(d) or b"") for d in ids if d != self.me)
         waypoint = tuple(float(x) for x in result.waypoint)
         decision = Decide(self._header(self.step), waypoint, inliers, outliers, seen)
-        self.own_decision = self.decisions[self.me] = decision
         self._publish(decision)
         for drone in outliers:
             self._strike(drone)
@@ -561,7 +558,6 @@ class Node:
     def _retry(self, now: float) -> None:
         self.attempt += 1
         self.round = Round(self.step, self.attempt, now)
-        self.own_decision = None
         self.fixes = []
         if self.arrived:
             self._go(Phase.MEASURE, now)  # measure afresh: a jammer may have moved on
