@@ -61,7 +61,10 @@ def check_emitter(emitter: rf.Emitter, manifest: Manifest) -> rf.Emitter:
         raise ConfigError(f"{where}: kind must be one of {', '.join(rf.KINDS)}, not {e.kind!r}")
     if not e.on:
         raise ConfigError(f"{where}: starts switched on (it switches itself off on exit)")
-    for name, vector in (("position", e.pos_enu_m), ("drift", e.drift_enu_m_s or e.pos_enu_m)):
+    vectors = [("position", e.pos_enu_m)]
+    if e.drift_enu_m_s:
+        vectors.append(("drift", e.drift_enu_m_s))
+    for name, vector in vectors:
         if len(vector) != manifest.dim or not all(math.isfinite(x) for x in vector):
             raise ConfigError(f"{where}: {name} must be {manifest.dim} finite numbers (ENU)")
     if not (math.isfinite(e.range_m) and e.range_m > 0):

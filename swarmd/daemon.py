@@ -11,11 +11,10 @@ time, now = (monotonic() - t0) · time_scale, then in this order:
      vehicle. Protocol frames for a step the core has finished are dropped by key and
      counted here as `stale_step` (evidence excepted; the Decides of the step just
      left are held until the drone is at its next point: `_set_aside`). The rest are
-     decoded and
-     authenticated by our MAC tag (a rejection is fed as `Rejected`, so the core counts
-     it by reason), and the envelopes inside an Evidence are decoded with their
-     signatures and fed as `Received(relayed=True)`, as in `launcher.sim`; anything
-     else is only shown to the outgoing hook. The whole drain goes to the core in one
+     decoded and authenticated by our MAC tag (a rejection is fed as `Rejected`, so
+     the core counts it by reason), and the envelopes inside an Evidence are decoded
+     with their signatures and fed as `Received(relayed=True)`, as in `launcher.sim`;
+     anything else is only shown to the outgoing hook. The whole drain goes to the core in one
      `Node.handle_all`, which checks its phase conditions once, not per message;
   4. timers: delayed posts and wake-ups of the outgoing hook that fell due;
   5. a `Tick` once the core's next deadline has passed.
@@ -69,6 +68,9 @@ EXIT_CRASHED = 70  # EX_SOFTWARE: our own bug; the traceback is on stderr
 _EVIDENCE = keys.phase_segment(Kind.EVIDENCE)
 _DECIDE = keys.phase_segment(Kind.DECIDE)
 MAX_WAIT_S = 0.05  # wall: the longest the loop sleeps, so signals are seen promptly
+# A drained frame: key, payload, and the (step, phase segment) its key names (None: not
+# a protocol frame's key).
+_Sample = tuple[str, bytes, tuple[int, str] | None]
 LEFT_DECIDES_PER_DRONE = 4  # held Decides of the step left (an honest drone sends one per attempt)
 
 
@@ -281,16 +283,17 @@ class Daemon:
         solve before adopting anyway, and once it has solved and moved on they are
         Decides of the step it left, which wait (`_set_aside`) instead of being decoded
         while peers are still solving."""
-        first: list[tuple[str, bytes]] = []
-        decides: list[tuple[str, bytes]] = []
+        first: list[_Sample] = []
+        decides: list[_Sample] = []
         current = (self.node.step, _DECIDE)
-        for sample in samples:
-            later = self.outgoing is None and self._slot(sample[0]) == current
-            (decides if later else first).append(sample)
+        for key, payload in samples:
+            slot = keys.step_and_phase(self.mission, key)  # parsed once per frame
+            later = self.outgoing is None and slot == current
+            (decides if later else first).append((key, payload, slot))
         for batch in (first, decides):
             events: list[ev.Event] = []
-            for key, payload in batch:
-                self._receive(key, payload, now, events, defer=defer)
+            for sample in batch:
+                self._receive(sample, now, events, defer=defer)
             if events:
                 self._apply(self.node.handle_all(events), now)
 
@@ -315,9 +318,8 @@ class Daemon:
         waiting, self._left_decides = self._left_decides, []
         self._receive_all(waiting, now, defer=False)
 
-    def _receive(
-        self, key: str, payload: bytes, now: float, events: list[ev.Event], *, defer: bool = True
-    ) -> None:
+    def _receive(self, sample: _Sample, now: float, events: list[ev.Event], *, defer: bool) -> None:
+        key, payload, _ = sample
         if key.startswith(self._prefix_rf):
             try:
                 self.vehicle.sense_rf(rf.decode(payload), now)
@@ -328,7 +330,7 @@ class Daemon:
             if self.outgoing is not None:
                 self.outgoing.observe(key, payload, None, now)
             return
-        if self._set_aside(key, payload, now, events, defer=defer):
+        if self._set_aside(sample, now, events, defer=defer):
             return
         try:
             message, envelope = self.decoder.decode_frame(payload, self.macs)
@@ -351,7 +353,7 @@ class Daemon:
                 events.append(ev.Received(now, quoted, inner, relayed=True))
 
     def _set_aside(
-        self, key: str, payload: bytes, now: float, events: list[ev.Event], *, defer: bool
+        self, sample: _Sample, now: float, events: list[ev.Event], *, defer: bool
     ) -> bool:
         """Whether a frame is not decoded now, judged by its key alone.
 
@@ -361,7 +363,7 @@ class Daemon:
         for `_check_left_decides`. The key is only the sender's claim; an honest
         sender's is always true, and a frame filed under a wrong key is one its
         receivers may ignore. A hook (an adversary's) sees every frame."""
-        slot = self._slot(key)
+        key, payload, slot = sample
         if self.outgoing is not None or slot is None or slot[1] == _EVIDENCE:
             return False
         step, phase = slot
@@ -377,10 +379,6 @@ class Daemon:
             return True
         self._stale_dropped += 1
         return True
-
-    def _slot(self, key: str) -> tuple[int, str] | None:
-        """(step, phase segment) of a protocol frame's key; None for any other key."""
-        return keys.step_and_phase(self.mission, key)
 
     def _feed(self, event: ev.Event) -> None:
         self._apply(self.node.handle(event), event.now)

@@ -308,9 +308,9 @@ class Node:
     def _check_seen(self, msg: Decide) -> None:
         """Relay our copy of any reveal the decider saw differently."""
         h = msg.header
-        matching = [r for r in (self.round, self.left_round) if r is not None]
-        r = next((r for r in matching if (r.step, r.attempt) == (h.step, h.attempt)), None)
-        if r is None:
+        rounds = (self.round, self.left_round)
+        r = next((r for r in rounds if r is not None and r.step == h.step), None)
+        if r is None or r.attempt != h.attempt:
             return
         # Not us: we know what we sent, and nobody can forge our signature.
         for drone in r.seen_differently(msg.seen, h.sender, self.me):

@@ -16,7 +16,7 @@ ROOT = "geoswarm"
 
 
 def message(mission: str, step: int, phase: Phase, drone: DroneId) -> str:
-    return f"{ROOT}/{mission}/s/{step}/{phase_segment(phase)}/{int(drone)}"
+    return f"{phase_prefix(mission, step, phase)}{int(drone)}"
 
 
 def phase_prefix(mission: str, step: int, phase: Phase) -> str:
