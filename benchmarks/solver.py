@@ -39,6 +39,7 @@ from adversary.attacks import aim_collusion
 from launcher.plan import PlannedMission, PlanRequest, plan_mission, write_mission
 from launcher.provenance import code_state, machine
 from swarmd.core.geometry import DEFAULT_CONFIDENCE, FloatArray, Solution, solve
+from swarmd.core.search_kernels import COMPILED, KERNELS, Kernels, NumpyKernels
 
 SIZES, DIMS, PAPER_SIZES = (7, 21, 51, 101), (2, 3), (21, 51)
 SIGMA_M = 2.0
@@ -48,6 +49,7 @@ TARGET_SOLVE_MS, TARGET_SPEEDUP, TARGET_PLAN_S = 3.0, 3.0, 20.0
 Json = dict[str, object]
 # skimage ships no annotations for ransac; give it the shape we rely on.
 SKIMAGE_RANSAC: Callable[..., tuple[Any, Any]] = ransac
+NUMPY_KERNELS = NumpyKernels()
 
 
 @dataclass(frozen=True)
@@ -231,7 +233,7 @@ def judge(
     return Outcome(kind, error, seconds, detail, outliers)
 
 
-def run_ours(step: AttackedStep) -> Outcome:
+def run_ours(step: AttackedStep, kernels: Kernels = KERNELS) -> Outcome:
     rng = np.random.default_rng(step.solver_seed)
     start = time.perf_counter()
     result = solve(
@@ -240,6 +242,7 @@ def run_ours(step: AttackedStep) -> Outcome:
         tolerance_m=step.tolerance_m,
         threshold=step.threshold,
         rng=rng,
+        kernels=kernels,
     )
     seconds = time.perf_counter() - start
     if isinstance(result, Solution):
@@ -375,6 +378,23 @@ def measure_cell(missions: list[MissionInputs], seen: set[str]) -> tuple[Json, f
     warm_up(steps[0])
     ours = [run_ours(s) for s in steps]
     cell = cell_summary(missions, steps, ours)
+    if COMPILED:  # the same steps on the numpy build: what the C kernels buy
+        run_ours(steps[0], NUMPY_KERNELS)
+        reference = [run_ours(s, NUMPY_KERNELS) for s in steps]
+        cell["numpy_build"] = {
+            "solve_ms": quantiles((o.seconds for o in reference), 1e3),
+            "same_outcomes": all(
+                (a.kind, a.detail) == (b.kind, b.detail)
+                and (a.error_m == b.error_m or abs(a.error_m - b.error_m) < 1e-6)
+                for a, b in zip(ours, reference, strict=True)
+            ),
+            "median_over_compiled": round(
+                float(
+                    np.median([o.seconds for o in reference]) / np.median([o.seconds for o in ours])
+                ),
+                2,
+            ),
+        }
     ratio = None
     if missions[0].job.dim == 2:
         theirs = [run_skimage(s, seen) for s in steps]
@@ -519,6 +539,7 @@ def config(effort: Effort, seed: int, workers: int, quick: bool) -> Json:
         "attack": "adversary.attacks.aim_collusion (rushing greedy colluder), liars = f",
         "correct_if": "|Q_hat - Q| <= E (manifest error_bound_m)",
         "timing": "time.perf_counter around the solver call only; one untimed warm-up per cell",
+        "solver_kernels": "compiled (swarmd/core/_kernels.c)" if COMPILED else "numpy",
         "skimage": {
             "call": "skimage.measure.ransac(points, CircleModel, min_samples=3, ...)",
             "residual_threshold": "tolerance_m (tau)",

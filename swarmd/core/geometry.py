@@ -18,7 +18,9 @@ Kåsa start) on its inliers, then recounts:
   count capped by the probability of drawing d + 1 inliers from a sphere holding
   `threshold` of the m reports. Far-apart rivals met along the way still abstain.
 
-Everything is vectorised over candidates; the module is pure (numpy only).
+The search's arithmetic (candidate masks, refits, quick waypoints) runs in
+search_kernels: compiled C where it was built, vectorised numpy otherwise, with the
+same answers. This module only decides what to try and what to accept.
 """
 
 from __future__ import annotations
@@ -32,12 +34,12 @@ from itertools import combinations
 import numpy as np
 import numpy.typing as npt
 
+from swarmd.core.search_kernels import KERNELS, Kernels
 from swarmd.core.spheres import (
     BoolArray,
     FloatArray,
     IntArray,
     Sphere,
-    batched_kasa_waypoints,
     fit_algebraic,
     fit_least_squares,
     refit_geometric,
@@ -127,6 +129,7 @@ def solve(
     max_outliers: int | None = None,
     exhaustive_limit: int = EXHAUSTIVE_LIMIT,
     confidence: float = DEFAULT_CONFIDENCE,
+    kernels: Kernels = KERNELS,
 ) -> SolveResult:
     """Find the waypoint Q = c + r·v from reported points, or refuse to guess.
 
@@ -137,7 +140,8 @@ def solve(
     4 × tolerance) give NoDecision(AMBIGUOUS). With `max_outliers` (the fault
     budget f), a sphere that more than f reports disagree with is no decision either
     (TOO_MANY_OUTLIERS): accepting it would mean more faults than assumed, which is
-    exactly when a fake can win. `rng` drives RANSAC (seeded default).
+    exactly when a fake can win. `rng` drives RANSAC (seeded default). `kernels` picks
+    the arithmetic's build (default: compiled where it was built, see search_kernels).
     Raises SolverInputError for NaN/inf, wrong shapes, a non-unit v or m < d + 1.
     """
     points, unit = _validated(points_m, direction, tolerance_m, threshold)
@@ -150,6 +154,7 @@ def solve(
         threshold,
         ambiguity_m or 4.0 * tolerance_m,
         max_outliers=max_outliers,
+        kernels=kernels,
     )
     if math.comb(len(points), points.shape[1] + 1) <= exhaustive_limit:
         result = search.exhaustive()
@@ -189,12 +194,14 @@ class _Search:
         ambiguity_m: float,
         *,
         max_outliers: int | None = None,
+        kernels: Kernels = KERNELS,
     ) -> None:
         # Work relative to the centroid: keeps squared distances well conditioned.
         self.origin = points.mean(axis=0)
         self.points, self.unit, self.tol = points - self.origin, unit, tol
         self.threshold, self.ambiguity_m = threshold, ambiguity_m
         self.max_outliers = max_outliers
+        self.kernels = kernels
         self.best_support = 0
         self.any_well_posed = False
 
@@ -235,25 +242,14 @@ class _Search:
         return np.ones((1, len(self.points)), dtype=bool)
 
     def _candidate_masks(self, index: IntArray) -> BoolArray:
-        """Distinct inlier masks of the exact spheres through each subset, best first.
-
-        Masks that reach the threshold are kept; failing any, the best few below it
-        are too, since the exact sphere through d + 1 noisy reports can sit well off
-        the true one while a refit on its inliers recovers the whole honest set."""
-        centres, radii, ok = spheres_through(self.points[index])
-        if not ok.any():
-            return np.zeros((0, len(self.points)), dtype=bool)
-        self.any_well_posed = True
-        masks = support_mask(self.points, centres[ok], radii[ok], self.tol)
-        _, first = np.unique(_row_keys(masks), return_index=True)
-        masks = masks[first]
-        counts = masks.sum(axis=1)
-        self.best_support = max(self.best_support, int(counts.max()))
-        order = np.argsort(-counts, kind="stable")
-        strong = int((counts >= self.threshold).sum())
-        keep = order[: max(strong, PROMOTED_CANDIDATES)]
-        worth_refit = (counts[keep] >= self.threshold) | (counts[keep] > self.points.shape[1] + 1)
-        return np.asarray(masks[keep[worth_refit]])
+        """Distinct inlier masks of the exact spheres through each subset, best first
+        (which ones are kept: `Kernels.candidate_masks`)."""
+        found = self.kernels.candidate_masks(
+            self.points, index, self.tol, self.threshold, PROMOTED_CANDIDATES
+        )
+        self.any_well_posed |= found.any_well_posed
+        self.best_support = max(self.best_support, found.best_support)
+        return found.masks
 
     def _settle(self, fresh: BoolArray, seen: BoolArray, method: str, trials: int) -> SolveResult:
         """Accept the first fresh candidate that survives refit with no more outliers
@@ -277,7 +273,7 @@ class _Search:
                 accepted = candidate
         if accepted is None:
             return self._no_decision(method, trials)
-        quick = batched_kasa_waypoints(self.points, seen, self.unit)
+        quick = self.kernels.kasa_waypoints(self.points, seen, self.unit)
         distance = np.linalg.norm(quick - accepted.waypoint, axis=1)
         for j in np.flatnonzero(~(distance <= self.ambiguity_m)):  # NaN counts as far
             rival = self._refit(seen[j])
@@ -287,22 +283,11 @@ class _Search:
 
     def _refit(self, mask: BoolArray) -> _Accepted | None:
         """Refit on the inliers and recount until the inlier set settles."""
-        accepted = None
-        for _ in range(REFIT_ROUNDS):
-            sphere = fit_least_squares(self.points[mask])
-            if sphere is None:
-                return None
-            new_mask = np.abs(sphere.residuals(self.points)) <= self.tol
-            support = int(new_mask.sum())
-            self.best_support = max(self.best_support, support)
-            if support < self.threshold:
-                return None
-            settled = np.array_equal(new_mask, mask)
-            mask = new_mask  # the inliers of `sphere`, which reach the threshold
-            accepted = _Accepted(sphere, mask, sphere.waypoint(self.unit))
-            if settled:
-                break
-        return accepted
+        refit = self.kernels.refit(self.points, mask, self.tol, self.threshold, REFIT_ROUNDS)
+        self.best_support = max(self.best_support, refit.best_support)
+        if refit.sphere is None or refit.mask is None:
+            return None
+        return _Accepted(refit.sphere, refit.mask, refit.sphere.waypoint(self.unit))
 
     def _within_budget(self, outliers: int) -> bool:
         return self.max_outliers is None or outliers <= self.max_outliers
@@ -315,13 +300,6 @@ class _Search:
         if not self.any_well_posed:
             reason = NoDecisionReason.DEGENERATE
         return NoDecision(reason, self.best_support, method, trials)
-
-
-def _row_keys(masks: BoolArray) -> npt.NDArray[np.void]:
-    """One opaque key per mask row, ordered as the rows' bytes: `np.unique` on these is
-    `np.unique(..., axis=0)` without its per-column structured dtype (10× slower)."""
-    packed = np.ascontiguousarray(np.packbits(masks, axis=1))
-    return packed.view(np.dtype((np.void, packed.shape[1]))).ravel()
 
 
 @functools.lru_cache(maxsize=64)

@@ -89,6 +89,8 @@ def sphere_through(points_m: npt.ArrayLike) -> Sphere | None:
 
 def fit_algebraic(points_m: FloatArray) -> Sphere | None:
     """Kåsa fit: least squares on |p|² = 2p·c + k, on centred and scaled points."""
+    if len(points_m) < points_m.shape[1] + 1:
+        return None  # fewer than d + 1 points fix no sphere
     mean = points_m.mean(axis=0)
     scale = float(np.abs(points_m - mean).max()) or 1.0
     local = (points_m - mean) / scale
