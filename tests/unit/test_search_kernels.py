@@ -4,11 +4,12 @@ Inputs are drawn from seeded generators (noisy spheres, colluding liars, degener
 sets) rather than raw floats, so no report sits within rounding of the tolerance band,
 where the two builds could legitimately count it differently.
 
-The property tests are derandomized: the same examples every run. Over 4,500 random
-ones, about 0.4 % disagreed, every one a refit of nearly collinear reports, where
-Gauss-Newton walks off towards a line (radii of 1e9-1e13 m) and the two builds stop at
-different points of that walk. Those fits are skipped below, but a walk can start in a
-later refit round, so a fresh random example could still meet one.
+The property tests are derandomized: the same examples every run. In 1,500 random
+examples compared without skips, 9 (0.6 %) disagreed, every one an ill-conditioned fit
+of nearly collinear reports (radii of 1e5-1e13 m): Gauss-Newton walks off towards a line
+and the builds stop at different points of the walk, or Kåsa's normal equations lose
+digits. Those fits are skipped below. In
+7,500 random whole solves the two builds made the same decision every time.
 """
 
 from __future__ import annotations
