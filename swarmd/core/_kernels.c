@@ -145,6 +145,25 @@ static void centring(const double *pts, Py_ssize_t m, int d, double *mean, doubl
     *scale = largest > 0.0 ? largest : 1.0;
 }
 
+/* The Kåsa system of m points: rows [2 l, 1] and targets |l|^2 for the centred, scaled
+ * points l = (p - mean) / scale. `design` holds m * (d + 1) doubles, `target` m. */
+static void kasa_design(const double *pts, Py_ssize_t m, int d, double *mean, double *scale,
+                        double *design, double *target)
+{
+    int cols = d + 1;
+    centring(pts, m, d, mean, scale);
+    for (Py_ssize_t i = 0; i < m; i++) {
+        double sq = 0.0;
+        for (int c = 0; c < d; c++) {
+            double local = (pts[i * d + c] - mean[c]) / *scale;
+            design[i * cols + c] = 2.0 * local;
+            sq += local * local;
+        }
+        design[i * cols + d] = 1.0;
+        target[i] = sq;
+    }
+}
+
 /* ---- sphere fits ---------------------------------------------------------------- */
 
 /* Kåsa fit of `m` points (packed m x d): least squares on |p|^2 = 2 p.c + k in centred,
@@ -156,17 +175,7 @@ static int fit_algebraic(const double *pts, Py_ssize_t m, int d, double *work,
     int cols = d + 1;
     double mean[MAX_DIM], scale, sol[MAX_COLS];
     double *design = work, *target = work + m * cols;
-    centring(pts, m, d, mean, &scale);
-    for (Py_ssize_t i = 0; i < m; i++) {
-        double sq = 0.0;
-        for (int c = 0; c < d; c++) {
-            double local = (pts[i * d + c] - mean[c]) / scale;
-            design[i * cols + c] = 2.0 * local;
-            sq += local * local;
-        }
-        design[i * cols + d] = 1.0;
-        target[i] = sq;
-    }
+    kasa_design(pts, m, d, mean, &scale, design, target);
     if (lstsq_qr(design, target, m, cols, sol) != 0)
         return -1;
     double radius_sq = sol[d];
@@ -280,7 +289,7 @@ PyDoc_STRVAR(candidate_masks_doc,
              "candidate_masks(points, dim, index, tol, threshold, promoted)\n"
              "-> (masks: bytes, best_support: int, any_well_posed: bool)\n\n"
              "Inlier masks (rows of m bytes) of the exact spheres through each subset,\n"
-             "distinct and best first, filtered as _Search._candidate_masks documents.");
+             "distinct and best first, filtered as search_kernels.Kernels.candidate_masks says.");
 
 static PyObject *candidate_masks(PyObject *self, PyObject *args)
 {
@@ -557,17 +566,7 @@ static PyObject *kasa_waypoints(PyObject *self, PyObject *args)
     Py_BEGIN_ALLOW_THREADS;
     double mean[MAX_DIM], scale;
     double *target = design + m * cols;
-    centring(pts, m, d, mean, &scale);
-    for (Py_ssize_t i = 0; i < m; i++) {
-        double sq = 0.0;
-        for (int c = 0; c < d; c++) {
-            double local = (pts[i * d + c] - mean[c]) / scale;
-            design[i * cols + c] = 2.0 * local;
-            sq += local * local;
-        }
-        design[i * cols + d] = 1.0;
-        target[i] = sq;
-    }
+    kasa_design(pts, m, d, mean, &scale, design, target);
     for (Py_ssize_t s = 0; s < k; s++) {
         double normal[MAX_COLS * MAX_COLS] = {0}, rhs[MAX_COLS] = {0}, sol[MAX_COLS];
         const uint8_t *row = rows + s * m;
