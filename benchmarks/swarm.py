@@ -84,12 +84,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--sizes wants comma-separated integers, not {args.sizes!r}")
     if min(sizes) < 4 or args.waypoints < 1 or args.rounds < 1:  # 4: d + 1 drones in 3-D
         parser.error("every size must be at least 4, and --waypoints and --rounds at least 1")
+    if args.keep is not None and args.keep.exists() and any(args.keep.iterdir()):
+        parser.error(f"--keep {args.keep} is not empty: give a new or empty directory")
     waypoints = 2 if args.quick else args.waypoints
     rounds = 5 if args.quick else args.rounds
-    with tempfile.TemporaryDirectory(prefix="geoswarm-bench-") as work:
+    with contextlib.ExitStack() as stack:
+        if args.keep is None:
+            work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="geoswarm-bench-")))
+        else:  # every mission, its results and its drones' logs stay, for a post-mortem
+            work = args.keep
+            work.mkdir(parents=True, exist_ok=True)
         results = []
         for n in sizes:
-            results.append(measure(n, waypoints, rounds, Path(work)))
+            results.append(measure(n, waypoints, rounds, work))
             print(json.dumps(results[-1]), file=sys.stderr)  # progress: one line per N
     document = {"date": _today(), "machine": machine("eclipse-zenoh"), "code": code_state()}
     json.dump(document | {"runs": results}, sys.stdout, indent=1)
@@ -106,6 +113,12 @@ def _parser() -> argparse.ArgumentParser:
         "--waypoints", type=int, default=5, help="steps per mission: one sample each"
     )
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--keep",
+        type=Path,
+        metavar="DIR",
+        help="plan and fly the missions under DIR and keep them (default: a temporary dir)",
+    )
     # Internal: one fan-in process (see fanin_worker).
     parser.add_argument("--fanin-worker", action="store_true", help=argparse.SUPPRESS)
     for flag in ("--me", "--n", "--router", "--mission", "--period"):

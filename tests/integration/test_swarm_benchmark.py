@@ -16,9 +16,10 @@ pytestmark = pytest.mark.integration
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "swarm.py"
 
 
-def test_quick_benchmark_prints_every_figure() -> None:
+def test_quick_benchmark_prints_every_figure(tmp_path: Path) -> None:
+    kept = tmp_path / "kept"
     done = subprocess.run(
-        [sys.executable, str(SCRIPT), "--quick"],
+        [sys.executable, str(SCRIPT), "--quick", "--keep", str(kept)],
         capture_output=True,
         text=True,
         timeout=600,
@@ -40,3 +41,5 @@ def test_quick_benchmark_prints_every_figure() -> None:
     assert run["rss_file_mib"]["max"] <= run["rss_mib"]["max"]
     assert run["rss_anon_mib"]["max"] <= run["rss_mib"]["max"]
     assert run["startup_s"] > 0
+    # --keep: the mission and every drone's log are still there for a post-mortem.
+    assert len(list((kept / "n10" / "results" / "logs").glob("drone-*.jsonl"))) == 10

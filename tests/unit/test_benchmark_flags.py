@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 
 import pytest
+
+NOT_EMPTY = str(Path(__file__).parent)  # --keep must not mix with an earlier run's files
 
 
 @pytest.mark.parametrize(
@@ -20,6 +23,7 @@ import pytest
         ("swarm", ["--sizes", "3"], "at least 4"),
         ("swarm", ["--waypoints", "0"], "--waypoints"),
         ("swarm", ["--rounds", "0"], "--rounds"),
+        ("swarm", ["--keep", NOT_EMPTY], "is not empty"),
     ],
 )
 def test_a_bad_flag_is_refused_with_exit_2(
