@@ -9,8 +9,9 @@ time, now = (monotonic() - t0) · time_scale, then in this order:
   2. the vehicle: `poll(now)` gives `Arrived`/`Fix` events (stamped when they happened);
   3. the bus: every drained sample is routed by key. RF-environment samples go to the
      vehicle. Protocol frames for a step the core has finished are dropped by key and
-     counted here as `stale_step` (evidence excepted; the Decides of the step just
-     left are held until the drone is at its next point: `_set_aside`). The rest are
+     counted here as `stale_step` (evidence and the Abstains of the step just left
+     excepted; the Decides of the step just left are held until the drone is at its
+     next point: `_set_aside`). The rest are
      decoded and authenticated by our MAC tag (a rejection is fed as `Rejected`, so
      the core counts it by reason), and the envelopes inside an Evidence are decoded
      with their signatures and fed as `Received(relayed=True)`, as in `launcher.sim`;
@@ -67,6 +68,7 @@ EXIT_ABORTED = 1
 EXIT_CRASHED = 70  # EX_SOFTWARE: our own bug; the traceback is on stderr
 _EVIDENCE = keys.phase_segment(Kind.EVIDENCE)
 _DECIDE = keys.phase_segment(Kind.DECIDE)
+_ABSTAIN = keys.phase_segment(Kind.ABSTAIN)
 MAX_WAIT_S = 0.05  # wall: the longest the loop sleeps, so signals are seen promptly
 # A drained frame: key, payload, and the (step, phase segment) its key names (None: not
 # a protocol frame's key).
@@ -359,8 +361,9 @@ class Daemon:
 
         Frames for a step the core has finished are dropped and counted as `stale_step`:
         nothing the core holds would change. Evidence is always decoded, since a proof
-        excludes its accused whatever the step. Decides for the step just left are held
-        for `_check_left_decides`. The key is only the sender's claim; an honest
+        excludes its accused whatever the step, and so are Abstains for the step just
+        left, which make the core send the Decide it held back. Decides for the step
+        just left are held for `_check_left_decides`. The key is only the sender's claim; an honest
         sender's is always true, and a frame filed under a wrong key is one its
         receivers may ignore. A hook (an adversary's) sees every frame."""
         key, payload, slot = sample
@@ -369,6 +372,8 @@ class Daemon:
         step, phase = slot
         if step >= self.node.step:
             return False
+        if step == self.node.step - 1 and phase == _ABSTAIN:
+            return False  # a peer that found no decision asks for ours (the core decides)
         if step == self.node.step - 1 and phase == _DECIDE:
             if not defer:
                 return False

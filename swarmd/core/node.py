@@ -15,10 +15,13 @@ For each step s (and each retry `attempt` of it) a drone walks these phases:
            reveal deadline passes. In plain mode this is the only collection phase,
            bounded by the commit deadline, and the reveal goes out at once.
   DECIDE   solve (swarmd.core.geometry) with threshold T_s = f_s + m*_s + 1.
-           Decided: publish it and fly on at once (the certificate makes our own
-           decision the truth; waiting for peers' would change nothing but the
-           time). No decision: publish an abstention, adopt if peers' decisions
-           allow (below), and otherwise HOLD at the decide deadline.
+           Decided: fly on at once (the certificate makes our own decision the
+           truth; waiting for peers' would change nothing but the time). The
+           Decide itself is held until someone needs it: it goes out when a peer
+           abstains in that step, or when we stop flying to the next point (we
+           arrived, or gave up), whichever is first; in the final step at once.
+           No decision: publish an abstention, adopt if peers' decisions allow
+           (below), and otherwise HOLD at the decide deadline.
   HOLD     wait retry_hold_s, then retry the step (attempt + 1); after max_retries
            failed attempts, ABORT (return to launch). Never follow a guess.
 
@@ -30,6 +33,12 @@ phase) prove equivocation: the sender is excluded at once and the proof publishe
 Decisions list digests of the reveals they used; a mismatch with ours makes us relay
 our copy, so whoever holds the other copy can prove the equivocation; decisions for
 the step we have just left are checked so too, against the round we kept for it.
+
+Why a Decide waits: a drone that decided needs nobody's Decide, so only abstainers
+(to adopt) and the equivocation check above read them, and the check runs once the
+reader is at its next point anyway. Sent at once, the N Decides of a step are a second
+all-to-all fan-in that competes for the CPU and the links with the Reveals and solves
+of the peers still deciding; held, they go out while the swarm flies.
 Outliers get strikes; strike_limit strikes exclude locally. Bad peer input is counted
 by reason and dropped: it never raises.
 """
@@ -100,6 +109,16 @@ class _Record:
     direct: bool  # False: only seen relayed inside someone's evidence
 
 
+@dataclass
+class _OwnDecision:
+    """Our Decide for the step we left: whether it is out, and which attempts'
+    abstentions it has answered."""
+
+    decide: Decide
+    sent: bool = False
+    answered: set[int] = field(default_factory=set)
+
+
 class IllegalTransitionError(RuntimeError):
     """Our own bug: the node tried a transition the table forbids."""
 
@@ -121,6 +140,7 @@ class Node:
     round: Round = field(default_factory=lambda: Round(0, 0, 0.0))
     left_round: Round | None = None  # the round of the step we last moved on from
     decisions: dict[DroneId, Decide] = field(default_factory=dict)
+    left_decision: _OwnDecision | None = None  # ours, for the step we last decided and left
     alive: frozenset[DroneId] = frozenset()
     excluded: set[DroneId] = field(default_factory=set)
     strikes: Counter[DroneId] = field(default_factory=Counter)
@@ -219,9 +239,10 @@ class Node:
         where = self._placement(msg)
         if where == "now":
             self._route(msg, event)
-        elif where == "left":
-            assert isinstance(msg, Decide)
+        elif where == "left" and isinstance(msg, Decide):
             self._check_seen(msg)
+        elif where == "left":
+            self._answer_abstention(msg.header.attempt)
         elif where == "later":
             self._hold_for_later(event)
         else:
@@ -234,6 +255,9 @@ class Node:
             return "now"  # decisions from any attempt count; evidence is timeless
         if isinstance(msg, Decide) and h.step == self.step - 1:
             return "left"  # too late to follow, not to check what it saw
+        if isinstance(msg, Abstain) and h.step == self.step - 1:
+            left = self.left_decision
+            return "left" if left and left.decide.header.step == h.step else "stale_step"
         if h.step < self.step or (h.step == self.step and h.attempt < self.attempt):
             return "stale_step"
         if h.step > self.step + 1:
@@ -254,6 +278,8 @@ class Node:
             self.round.withdrawn.add(msg.header.sender)
         elif isinstance(msg, Decide):
             self._on_decide(msg, event.now)
+        elif isinstance(msg, Abstain):
+            self.round.abstained.add(msg.header.sender)  # our Decide, once made, goes out
 
     def _on_reveal(self, msg: Reveal, event: ev.Received) -> None:
         sender = msg.header.sender
@@ -382,6 +408,8 @@ class Node:
     def _go(self, phase: Phase, now: float) -> None:
         if phase not in TRANSITIONS[self.phase]:
             raise IllegalTransitionError(f"{self.phase.value} -> {phase.value} at step {self.step}")
+        if phase is not Phase.FLY:
+            self._release_decide()  # no longer flying to the next point: say what we decided
         self.phase, self.phase_since = phase, now
 
     def _begin_step(self, now: float) -> None:
@@ -470,7 +498,7 @@ class Node:
         )
         if isinstance(result, Solution):
             own = self._decide(result, ids)
-            self._move_on(now, own.waypoint_enu_m, own.inliers, own.outliers, adopted=False)
+            self._move_on(now, own.waypoint_enu_m, own.inliers, own.outliers, decision=own)
         else:
             self._abstain(result.reason.value)
             self._try_adopt(now)
@@ -481,7 +509,6 @@ class Node:
         seen = pack_seen((d, self.round.reveal_digest(d) or b"") for d in ids if d != self.me)
         waypoint = tuple(float(x) for x in result.waypoint)
         decision = Decide(self._header(self.step), waypoint, inliers, outliers, seen)
-        self._publish(decision)
         for drone in outliers:
             self._strike(drone)
         return decision
@@ -526,7 +553,7 @@ class Node:
         if int(close[best].sum()) >= need:
             median = np.median(rows[close[best]], axis=0)
             waypoint = tuple(float(x) for x in median)
-            self._move_on(now, waypoint, (), (), adopted=True)
+            self._move_on(now, waypoint, (), (), decision=None)
 
     def _move_on(
         self,
@@ -535,14 +562,20 @@ class Node:
         inliers: tuple[DroneId, ...],
         outliers: tuple[DroneId, ...],
         *,
-        adopted: bool,
+        decision: Decide | None,
     ) -> None:
+        """Leave the step for `waypoint`: our own `decision`, or adopted (None)."""
+        adopted = decision is None
         reports, threshold = ((), 0) if adopted else self.solved_with
         self._out.append(
             ev.Decided(
                 self.step, self.attempt, waypoint, inliers, outliers, adopted, reports, threshold
             )
         )
+        self._release_decide()  # an earlier one, if we adopt this step while still flying
+        self.left_decision = None if decision is None else _OwnDecision(decision)
+        if self.step + 1 >= self.params.steps or self.round.abstained - self.excluded:
+            self._answer_abstention(self.attempt)  # someone waits, or there is no next point
         self.base = waypoint
         self.left_round = self.round
         self._prune_records()
@@ -577,6 +610,23 @@ class Node:
 
     def _publish(self, message: Message) -> None:
         self._out.append(ev.Publish(message))
+
+    def _release_decide(self) -> None:
+        """Send our Decide for the step we left, unless it went out already."""
+        own = self.left_decision
+        if own is not None and not own.sent:
+            own.sent = True
+            self._publish(own.decide)
+
+    def _answer_abstention(self, attempt: int) -> None:
+        """A peer found no decision in `attempt` of the step we left: send ours, again
+        if it went out already (it may be what the peer lost), once per attempt, so
+        that a liar's abstentions cannot make us flood the swarm."""
+        own = self.left_decision
+        if own is not None and attempt not in own.answered:
+            own.answered.add(attempt)
+            own.sent = True
+            self._publish(own.decide)  # a resend is byte-identical: a duplicate, not a lie
 
     def _count(self, reason: str | None) -> None:
         if reason is not None:

@@ -36,6 +36,7 @@ class Round:
     frozen_at: float | None = None
     reveals: dict[DroneId, tuple[tuple[float, ...], bytes]] = field(default_factory=dict)
     withdrawn: set[DroneId] = field(default_factory=set)
+    abstained: set[DroneId] = field(default_factory=set)  # peers that found no decision
     notices_sent: set[DroneId] = field(default_factory=set)
     # envelope_digest of each reveal envelope, computed once (Decide.seen is checked
     # against it for every decision, so at n = 100 it would be 10^4 hashes a step).

@@ -308,21 +308,22 @@ def test_frames_for_a_finished_step_are_dropped_by_key_but_evidence_and_its_deci
     assert daemons[0].node.phase is NodePhase.FLY
     garbage = b"\xc1 not msgpack"
     before = daemons[0].rejections
-    for phase in (Phase.COMMIT, Phase.DECIDE, Phase.EVIDENCE):
+    for phase in (Phase.COMMIT, Phase.DECIDE, Phase.EVIDENCE, Phase.ABSTAIN):
         outsider.publish(keys.message(mission, 0, phase, DroneId(1)), garbage)
     daemons[0].turn()
     outsider.up = False
     new = daemons[0].rejections - before
     # The commitment is not decoded at all (no "malformed"); the evidence is, at once,
-    # since a proof excludes whatever the step it was proved in. The Decide is held
-    # while the drone flies: it can only expose an equivocation now, not move anyone.
-    assert new["stale_step"] == 1 and new["malformed"] == 1
+    # since a proof excludes whatever the step it was proved in, and so is the
+    # abstention, which asks for the Decide the drone holds back. The peer's Decide is
+    # held while the drone flies: it can only expose an equivocation now, not move anyone.
+    assert new["stale_step"] == 1 and new["malformed"] == 2
     while daemons[0].node.phase is NodePhase.FLY:
         for d in daemons:
             d.turn()
         network.clock.now += max(min(d.wait_s() for d in daemons), 1e-3)
     # At its next point it is decoded (and refused) before the drone commits.
-    assert (daemons[0].rejections - before)["malformed"] == 2
+    assert (daemons[0].rejections - before)["malformed"] == 3
     assert daemons[0].node.phase is NodePhase.MEASURE
     assert set(fly(daemons, network.clock).values()) == {ExitStatus(0, "finished")}
 
@@ -336,12 +337,13 @@ def test_peers_decides_in_the_drain_that_completes_our_reveals_are_not_decoded_n
         for d in daemons:
             d.turn()
         network.clock.now += max(min(d.wait_s() for d in daemons), 1e-3)
-    # Drone 0 has revealed, then falls behind (a busy core): its peers reveal and decide
-    # while its inbox fills up.
-    while any(p.node.step == 0 for p in peers):
+    # Drone 0 has revealed, then falls behind (a busy core): its peers reveal, decide and
+    # fly on, and their Decides go out as they reach their next points, while its inbox
+    # fills up.
+    while any(p.node.step == 0 or p.node.phase is NodePhase.FLY for p in peers):
         for p in peers:
             p.turn()
-        network.clock.now += 1e-3
+        network.clock.now += max(min(p.wait_s() for p in peers), 1e-3)
     assert isinstance(late.bus, FakeBus)
     inbox = late.bus.inbox
     held = [k for k, _ in inbox if keys.step_and_phase(late.mission, k) == (0, "decide")]

@@ -212,11 +212,14 @@ def test_a_clean_step_walks_every_phase_in_order() -> None:
     for peer in PEERS[:-1]:
         actions += node.handle(rx(4.0, reveal(peer)))
     assert phase(node) is Phase.REVEAL and not actions
-    # The last reveal: solve, publish the decision and fly on at once. Our own decision
-    # is the truth (the certificate), so peers' decisions could only delay us.
+    # The last reveal: solve and fly on at once. Our own decision is the truth (the
+    # certificate), so peers' decisions could only delay us, and nobody needs ours yet.
     actions = node.handle(rx(4.0, reveal(PEERS[-1])))
     seen.append(node.phase)
-    (own_decision,) = published(actions, Decide)
+    assert not published(actions, Decide)
+    assert node.left_decision is not None and not node.left_decision.sent
+    own_decision = node.left_decision.decide
+    assert own_decision.header.step == 0
     assert np.allclose(own_decision.waypoint_enu_m, Q[0], atol=1e-6)
     assert set(own_decision.inliers) == set(range(N)) and own_decision.outliers == ()
     (decided,) = of_type(actions, ev.Decided)
@@ -228,6 +231,9 @@ def test_a_clean_step_walks_every_phase_in_order() -> None:
     # Peers' decisions for the step we left are checked, not refused as stale.
     assert node.handle(rx(5.0, decide(PEERS[0]))) == []
     assert not rejected(node, "stale_step")
+    # At the next point our decision goes out, once.
+    assert published(node.handle(ev.Arrived(6.0)), Decide) == [own_decision]
+    assert not published(node.handle(ev.Tick(7.0)), Decide)
 
 
 def test_the_last_step_finishes_and_then_ignores_everything() -> None:
@@ -399,20 +405,105 @@ def test_f_plus_one_matching_decisions_are_adopted() -> None:
 
 
 def test_a_batch_that_completes_the_reveals_solves_before_adopting() -> None:
-    # Fed one by one, the last reveal makes us solve and publish our own decision
-    # before the peers' decisions behind it are read. Fed together (one drain of the
-    # bus) they must give the same: adopting instead would withhold our Decide, which
-    # a peer that abstained may need in order to adopt.
+    # Fed one by one, the last reveal makes us solve and make our own decision before
+    # the peers' decisions behind it are read. Fed together (one drain of the bus) they
+    # must give the same: adopting instead would leave us without a Decide, which a
+    # peer that abstained may need in order to adopt.
     node = make_node()
     at = commit_round(node)
     nearby = (Q[0][0] + 1.0, Q[0][1])
     batch = [rx(at, reveal(peer)) for peer in PEERS]
     batch += [rx(at, decide(1)), rx(at, decide(2, nearby))]
     actions = node.handle_all(batch)
-    (own,) = published(actions, Decide)
     (decided,) = of_type(actions, ev.Decided)
-    assert own.header.sender == ME and isinstance(decided, ev.Decided) and not decided.adopted
+    assert isinstance(decided, ev.Decided) and not decided.adopted
+    assert node.left_decision is not None and node.left_decision.decide.header.sender == ME
     assert node.step == 1
+
+
+def held(node: Node) -> Decide:
+    """Our decision for the step we left, which has not gone out yet."""
+    assert node.left_decision is not None and not node.left_decision.sent
+    return node.left_decision.decide
+
+
+def decide_step_0(node: Node) -> Decide:
+    at = commit_round(node)
+    for peer in PEERS:
+        node.handle(rx(at, reveal(peer)))
+    assert phase(node) is Phase.FLY and node.step == 1
+    return held(node)
+
+
+def test_a_peer_that_abstains_gets_our_held_decision_at_once() -> None:
+    node = make_node()
+    own = decide_step_0(node)
+    # Still flying to step 1's point: a peer's abstention for step 0 asks for it.
+    actions = node.handle(rx(20.0, Abstain(hdr(3), "not_enough_reports")))
+    assert published(actions, Decide) == [own]
+    assert node.left_decision is not None and node.left_decision.sent
+    # Once per attempt: the same attempt's other abstainers had the same broadcast.
+    assert not published(node.handle(rx(20.1, Abstain(hdr(4), "no_fix"))), Decide)
+    # A peer still without a decision in its next attempt gets it again (it may have
+    # lost it), and at our next point nothing more goes out.
+    again = node.handle(rx(25.0, Abstain(hdr(3, attempt=1), "not_enough_reports")))
+    assert published(again, Decide) == [own]
+    assert not published(node.handle(ev.Arrived(26.0)), Decide)
+    assert not rejected(node, "stale_step")
+
+
+def test_an_abstention_for_a_step_we_adopted_is_stale() -> None:
+    node = make_node()
+    node.handle(rx(1.0, decide(1)))
+    node.handle(rx(1.1, decide(2)))  # adopted: we have no decision of our own to send
+    assert node.step == 1 and node.left_decision is None
+    assert not node.handle(rx(1.2, Abstain(hdr(3), "no_fix")))
+    assert rejected(node, "stale_step") == 1
+
+
+def test_a_peer_that_abstained_first_gets_our_decision_when_we_make_it() -> None:
+    node = make_node()
+    at = commit_round(node)
+    node.handle(rx(at, Abstain(hdr(4), "not_enough_reports")))  # it gave up before us
+    actions: list[ev.Action] = []
+    for peer in PEERS:
+        actions += node.handle(rx(at + 0.1, reveal(peer)))
+    (own,) = published(actions, Decide)
+    assert own.header.sender == ME and node.step == 1
+    assert not published(node.handle(ev.Arrived(at + 5)), Decide)  # it went out once
+
+
+def test_the_final_decision_goes_out_at_once() -> None:
+    node = make_node()
+    at = commit_round(node)
+    for peer in PEERS:
+        node.handle(rx(at, reveal(peer)))
+    first = held(node)
+    measure(node, at + 5)
+    for i, peer in enumerate(PEERS):
+        node.handle(rx(at + 7 + 0.1 * i, commit(peer, step=1)))
+    actions: list[ev.Action] = []
+    for peer in PEERS:
+        actions += node.handle(rx(at + 9, reveal(peer, step=1)))
+    (final,) = published(actions, Decide)
+    assert first.header.step == 0 and final.header.step == 1 and phase(node) is Phase.DONE
+
+
+def test_a_drone_that_never_reaches_its_next_point_still_sends_its_decision() -> None:
+    node = make_node()
+    own = decide_step_0(node)
+    actions = node.handle(ev.Tick(node.phase_since + PARAMS.fly_timeout_s))
+    assert [w.reason for w in published(actions, Withdraw)] == ["unreachable"]
+    assert published(actions, Decide) == [own]
+
+
+def test_adopting_the_next_step_in_flight_sends_the_held_decision_first() -> None:
+    node = make_node()
+    own = decide_step_0(node)
+    q1 = (Q[1][0] + 0.5, Q[1][1])
+    node.handle(rx(20.0, decide(1, Q[1], step=1)))
+    actions = node.handle(rx(20.1, decide(2, q1, step=1)))  # adopted while flying
+    assert published(actions, Decide) == [own] and phase(node) is Phase.DONE
 
 
 def test_rival_decisions_are_not_adopted() -> None:
