@@ -23,21 +23,27 @@ it is physically pulled the opposite way while it thinks it holds its target, an
 fixes report that believed position. Leaving the spoofer's range (or the spoofer
 switching off) ends the capture: the offset snaps back to zero. While jammed the
 vehicle dead-reckons without error (no inertial drift is modelled).
+
+Vectors are tuples of floats and the arithmetic is `math`, not numpy: on vectors of two
+or three elements numpy's per-call overhead made a poll in flight cost 235 µs, and on a
+machine that runs a hundred drones the flying ones took that CPU from the peers still
+deciding. Only the random draws use numpy (the generator is shared with the tests).
 """
 
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
 
 from swarmd.core import events as ev
-from swarmd.core.geometry import FloatArray
 from swarmd.vehicle.base import VehicleEvent, VehicleSpec, register
 from swarmd.vehicle.rf import Emitter
 
 WHITE_NOISE_FRACTION = 0.25  # white fix noise, as a fraction of σ (as in launcher.sim)
+Vector = tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -60,9 +66,9 @@ class KinematicVehicle:
         self.spec = spec
         self.options = options or KinematicOptions()
         self.rng = rng
-        self.true_pos = np.array(spec.launch_enu_m, dtype=np.float64)
-        self.velocity = np.zeros(spec.dim)
-        self.target = self.true_pos.copy()
+        self.true_pos: Vector = tuple(float(x) for x in spec.launch_enu_m)
+        self.velocity: Vector = (0.0,) * spec.dim
+        self.target: Vector = self.true_pos
         self.arrived = True
         self.resting = True  # on the target, still: nothing to integrate until goto()
         self.bias = self._draw_bias()
@@ -75,18 +81,18 @@ class KinematicVehicle:
 
     @property
     def position_enu_m(self) -> tuple[float, ...]:
-        return _tuple(self.true_pos + self.spoof_offset())
+        return self._believed()
 
     @property
     def true_position_enu_m(self) -> tuple[float, ...]:
-        return _tuple(self.true_pos)
+        return self.true_pos
 
     @property
     def poll_interval_s(self) -> float:
         return self.options.fix_period_s
 
     def goto(self, target_enu_m: tuple[float, ...]) -> None:
-        self.target = np.array(target_enu_m, dtype=np.float64)
+        self.target = tuple(float(x) for x in target_enu_m)
         self.arrived = False
         self.resting = False
         self.bias = self._draw_bias()
@@ -132,26 +138,26 @@ class KinematicVehicle:
     def _integrate(self, dt_s: float) -> None:
         if dt_s <= 0:
             return
-        to_target = self.target - (self.true_pos + self.spoof_offset())
-        distance = float(np.linalg.norm(to_target))
+        to_target = _sub(self.target, self._believed())
+        distance = math.hypot(*to_target)
         speed = min(self.spec.cruise_speed_m_s, self._braking_speed(distance))
         accel = self.options.max_accel_m_s2
-        wanted = to_target / distance * speed if distance > 0 else np.zeros_like(to_target)
-        change = wanted - self.velocity
+        wanted = _scale(to_target, speed / distance) if distance > 0 else (0.0,) * len(to_target)
+        change = _sub(wanted, self.velocity)
         limit = accel * dt_s
-        norm = float(np.linalg.norm(change))
+        norm = math.hypot(*change)
         if norm > limit:
-            change *= limit / norm
-        self.velocity = self.velocity + change
-        step = self.velocity * dt_s
-        if float(np.linalg.norm(step)) >= distance:
+            change = _scale(change, limit / norm)
+        self.velocity = _add(self.velocity, change)
+        step = _scale(self.velocity, dt_s)
+        if math.hypot(*step) >= distance:
             # Would overshoot this step: land on the target (what the controller steers
             # to is the believed position, so the true position lands target - offset).
-            self.true_pos = self.true_pos + to_target
-            self.velocity = np.zeros_like(self.velocity)
+            self.true_pos = _add(self.true_pos, to_target)
+            self.velocity = (0.0,) * len(self.velocity)
             self.resting = True
         else:
-            self.true_pos = self.true_pos + step
+            self.true_pos = _add(self.true_pos, step)
 
     def _braking_speed(self, distance_m: float) -> float:
         # The speed from which slowing by a·dt per step stops exactly in `distance_m`:
@@ -160,30 +166,34 @@ class KinematicVehicle:
         return k * (math.sqrt(2.0 * distance_m / (k * self.options.dt_s) + 0.25) - 0.5)
 
     def _distance_to_target(self) -> float:
-        return float(np.linalg.norm(self.target - (self.true_pos + self.spoof_offset())))
+        return math.hypot(*_sub(self.target, self._believed()))
 
     # ---- GNSS and RF --------------------------------------------------------------------
 
     def jammed(self) -> bool:
         """Whether a jammer covers the vehicle's true position."""
-        here = _tuple(self.true_pos)
+        here = self.true_pos
         return any(e.kind == "jam" and e.covers(here) for e in self.emitters.values())
 
-    def spoof_offset(self) -> FloatArray:
+    def _believed(self) -> Vector:
+        """Where the navigation solution puts us: the truth, unless a spoofer has us."""
+        return _add(self.true_pos, self.spoof_offset()) if self.captured_at else self.true_pos
+
+    def spoof_offset(self) -> Vector:
         """Believed minus true position: the sum of every active capture's offset."""
-        total = np.zeros(self.spec.dim)
+        total: Vector = (0.0,) * self.spec.dim
         for emitter_id, since in self.captured_at.items():
             e = self.emitters[emitter_id]
-            drift = np.array(e.drift_enu_m_s or (0.0,) * self.spec.dim, dtype=np.float64)
-            offset = drift * max(0.0, self.t_s - since)
-            norm = float(np.linalg.norm(offset))
+            drift = tuple(float(x) for x in e.drift_enu_m_s) or (0.0,) * self.spec.dim
+            offset = _scale(drift, max(0.0, self.t_s - since))
+            norm = math.hypot(*offset)
             if 0 < e.max_offset_m < norm:
-                offset *= e.max_offset_m / norm  # max 0 means uncapped
-            total += offset
+                offset = _scale(offset, e.max_offset_m / norm)  # max 0 means uncapped
+            total = _add(total, offset)
         return total
 
     def _update_capture(self) -> None:
-        here = _tuple(self.true_pos)
+        here = self.true_pos
         for emitter_id in list(self.captured_at):
             e = self.emitters.get(emitter_id)
             if e is None or not e.covers(here):
@@ -204,14 +214,23 @@ class KinematicVehicle:
             return None
         sigma = self.spec.sigma_m
         noise = self.rng.normal(scale=WHITE_NOISE_FRACTION * sigma, size=self.spec.dim)
-        return _tuple(self.true_pos + self.spoof_offset() + self.bias + noise)
+        believed = self._believed()
+        return tuple(p + b + float(w) for p, b, w in zip(believed, self.bias, noise, strict=True))
 
-    def _draw_bias(self) -> FloatArray:
-        return np.asarray(self.rng.normal(scale=self.spec.sigma_m, size=self.spec.dim))
+    def _draw_bias(self) -> Vector:
+        return tuple(float(x) for x in self.rng.normal(scale=self.spec.sigma_m, size=self.spec.dim))
 
 
-def _tuple(vec: FloatArray) -> tuple[float, ...]:
-    return tuple(float(x) for x in vec)
+def _add(a: Vector, b: Vector) -> Vector:
+    return tuple(map(operator.add, a, b))
+
+
+def _sub(a: Vector, b: Vector) -> Vector:
+    return tuple(map(operator.sub, a, b))
+
+
+def _scale(a: Vector, k: float) -> Vector:
+    return tuple([x * k for x in a])
 
 
 register("kinematic", KinematicVehicle)

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import math
+import runpy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -192,3 +195,15 @@ def test_rf_decode_rejects_bad_input(raw: bytes) -> None:
 def test_rf_decode_raises_only_its_own_error(raw: bytes) -> None:
     with contextlib.suppress(rf.RFFormatError):
         rf.decode(raw)
+
+
+def test_benchmark_prints_its_figures(capsys: pytest.CaptureFixture[str]) -> None:
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "vehicle.py"
+    main = runpy.run_path(str(script))["main"]
+    assert main(["--legs", "1"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["polls_in_flight"] > 100
+    assert figures["flight_us_per_poll"] > 0 and figures["hover_us_per_poll"] > 0
+    with pytest.raises(SystemExit) as refused:
+        main(["--legs", "0"])
+    assert refused.value.code == 2
