@@ -11,12 +11,12 @@ time, now = (monotonic() - t0) · time_scale, then in this order:
      vehicle. Protocol frames for a step the core has finished are dropped by key and
      counted here as `stale_step` (evidence and the Abstains of the step just left
      excepted; the Decides of the step just left are held until the drone is at its
-     next point: `_set_aside`). The rest are
-     decoded and authenticated by our MAC tag (a rejection is fed as `Rejected`, so
-     the core counts it by reason), and the envelopes inside an Evidence are decoded
-     with their signatures and fed as `Received(relayed=True)`, as in `launcher.sim`;
-     anything else is only shown to the outgoing hook. The whole drain goes to the core in one
-     `Node.handle_all`, which checks its phase conditions once, not per message;
+     next point: `_set_aside`). The rest are decoded and authenticated by our MAC tag
+     (a rejection is fed as `Rejected`, so the core counts it by reason), and the
+     envelopes inside an Evidence are decoded with their signatures and fed as
+     `Received(relayed=True)`, as in `launcher.sim`; anything else is only shown to the
+     outgoing hook. The whole drain goes to the core in one `Node.handle_all`, which
+     checks its phase conditions once, not per message;
   4. timers: delayed posts and wake-ups of the outgoing hook that fell due;
   5. a `Tick` once the core's next deadline has passed.
 
@@ -363,9 +363,9 @@ class Daemon:
         nothing the core holds would change. Evidence is always decoded, since a proof
         excludes its accused whatever the step, and so are Abstains for the step just
         left, which make the core send the Decide it held back. Decides for the step
-        just left are held for `_check_left_decides`. The key is only the sender's claim; an honest
-        sender's is always true, and a frame filed under a wrong key is one its
-        receivers may ignore. A hook (an adversary's) sees every frame."""
+        just left are held for `_check_left_decides`. The key is only the sender's
+        claim; an honest sender's is always true, and a frame filed under a wrong key
+        is one its receivers may ignore. A hook (an adversary's) sees every frame."""
         key, payload, slot = sample
         if self.outgoing is not None or slot is None or slot[1] == _EVIDENCE:
             return False

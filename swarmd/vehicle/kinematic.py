@@ -25,9 +25,10 @@ switching off) ends the capture: the offset snaps back to zero. While jammed the
 vehicle dead-reckons without error (no inertial drift is modelled).
 
 Vectors are tuples of floats and the arithmetic is `math`, not numpy: on vectors of two
-or three elements numpy's per-call overhead made a poll in flight cost 235 µs, and on a
-machine that runs a hundred drones the flying ones took that CPU from the peers still
-deciding. Only the random draws use numpy (the generator is shared with the tests).
+or three elements numpy's per-call overhead made a poll in flight cost 238 µs (77 µs
+now, `benchmarks/vehicle.py`), and on a machine that runs a hundred drones the flying
+ones took that CPU from the peers still deciding. Only the random draws use numpy (the
+generator is shared with the tests).
 """
 
 from __future__ import annotations
