@@ -256,8 +256,8 @@ class Node:
         if isinstance(msg, Decide) and h.step == self.step - 1:
             return "left"  # too late to follow, not to check what it saw
         if isinstance(msg, Abstain) and h.step == self.step - 1:
-            left = self.left_decision
-            return "left" if left and left.decide.header.step == h.step else "stale_step"
+            # `left_decision` is always the step just left (None: we adopted it).
+            return "left" if self.left_decision is not None else "stale_step"
         if h.step < self.step or (h.step == self.step and h.attempt < self.attempt):
             return "stale_step"
         if h.step > self.step + 1:
