@@ -73,8 +73,6 @@ from swarmd.codec_fields import (
     Reason,
     Reject,
     Rules,
-    blob,
-    int_in,
     reject,
     text,
     wire_body,
@@ -130,8 +128,14 @@ def _unpack(raw: bytes) -> object:
         raise Reject(Reason.MALFORMED) from None
 
 
-def _parse_header(items: object, mission_id: str | None, roster: int) -> _Envelope:
-    """The envelope's header fields, checked; `mission_id=None` skips the mission check."""
+def _parse_header(  # noqa: PLR0912 - one branch per check, written out (see below)
+    items: object, mission_id: str | None, roster: int
+) -> _Envelope:
+    """The envelope's header fields, checked; `mission_id=None` skips the mission check.
+
+    Every frame on the bus comes through here, so the checks are written out in line
+    (same order and reasons as `int_in`, `blob` and `text`): at n = 100 a drone parses
+    ten thousand headers a step, and the calls were half of the cost."""
     if type(items) is not list or not items:
         reject(Reason.MALFORMED)
     if type(items[0]) is not int or items[0] != VERSION:
@@ -140,31 +144,37 @@ def _parse_header(items: object, mission_id: str | None, roster: int) -> _Envelo
         reject(Reason.MALFORMED)
     _, mission, step, attempt, phase, sender, body, signature = items
     # Our own mission id was checked once, in Decoder(): equal to it, it needs no more.
-    if mission_id is None or type(mission) is not str or mission != mission_id:
-        text(mission)
+    if type(mission) is not str or mission != mission_id:  # None: never equal
+        mission = text(mission)
         if mission_id is not None:
             reject(Reason.WRONG_MISSION)
-    counters = int_in(step, 0, MAX_COUNTER), int_in(attempt, 0, MAX_COUNTER)
+    if type(step) is not int:
+        reject(Reason.WRONG_TYPE)
+    if not 0 <= step <= MAX_COUNTER:
+        reject(Reason.BAD_FIELD)
+    if type(attempt) is not int:
+        reject(Reason.WRONG_TYPE)
+    if not 0 <= attempt <= MAX_COUNTER:
+        reject(Reason.BAD_FIELD)
     if type(sender) is not int:
         reject(Reason.WRONG_TYPE)
     if not 0 <= sender < roster:
         reject(Reason.UNKNOWN_SENDER)
     if type(body) is not dict:
         reject(Reason.WRONG_TYPE)
-    header = Header(cast(str, mission), *counters, DroneId(sender))
-    return _Envelope(header, _phase(phase), body, blob(signature, (SIGNATURE_BYTES,)))
+    if type(phase) is not int:
+        reject(Reason.WRONG_TYPE)
+    kind = _PHASES.get(phase)
+    if kind is None:
+        reject(Reason.UNKNOWN_PHASE)
+    if type(signature) is not bytes:
+        reject(Reason.WRONG_TYPE)
+    if len(signature) != SIGNATURE_BYTES:
+        reject(Reason.BAD_FIELD)
+    return _Envelope(Header(mission, step, attempt, DroneId(sender)), kind, body, signature)
 
 
 _PHASES = {int(p): p for p in Phase}
-
-
-def _phase(value: object) -> Phase:
-    if type(value) is not int:
-        reject(Reason.WRONG_TYPE)
-    phase = _PHASES.get(value)
-    if phase is None:
-        reject(Reason.UNKNOWN_PHASE)
-    return phase
 
 
 def _parse_body(envelope: _Envelope, rules: Rules) -> Message:
@@ -238,6 +248,9 @@ class Decoder:
         self._verifiers = tuple(Verifier.from_hex(key) for key in drone_keys)
         nonce = NONCE_BYTES if commit_reveal else 0
         self._rules = Rules(dims=(dim,), roster=len(drone_keys), nonce_sizes=(nonce,))
+        # `_pack`'s settings, built once: `packb` makes a Packer per call. Not shared
+        # between threads, like the Decoder itself.
+        self._packer = msgpack.Packer(use_bin_type=True)
 
     @classmethod
     def from_manifest(cls, manifest: Manifest) -> Decoder:
@@ -303,10 +316,9 @@ class Decoder:
         envelope = _parse_header(items, self.mission_id, self._rules.roster)
         _check_size(len(raw), envelope.phase)
         # Canonical: raw is byte for byte what `encode` would write for these items.
-        items = cast(list[object], items)
-        if _pack(items) != raw:
+        if self._packer.pack(items) != raw:
             reject(Reason.NON_CANONICAL)
-        return envelope, items
+        return envelope, cast(list[object], items)
 
 
 def _check_mission(mission_id: str, dim: int, drones: int) -> None:

@@ -124,15 +124,19 @@ class Rules:
         items = as_list(value)
         if len(items) not in self.dims:
             reject(Reason.WRONG_DIMENSION)
-        if any(type(x) is not float for x in items):
-            reject(Reason.WRONG_TYPE)
+        # Plain loops, not any()/all() over generators: every Reveal and Decide has a
+        # vector, and for three coordinates the generators cost more than the checks.
+        for x in items:
+            if type(x) is not float:
+                reject(Reason.WRONG_TYPE)
         floats = cast(list[float], items)
         # One comparison per coordinate in the common case: NaN fails it, and so do
         # the infinities, which is all the other checks need to tell apart.
-        if not all(-MAX_COORD_M <= x <= MAX_COORD_M for x in floats):
-            if not all(math.isfinite(x) for x in floats):
-                reject(Reason.NON_FINITE)
-            reject(Reason.BAD_FIELD)
+        for x in floats:
+            if not -MAX_COORD_M <= x <= MAX_COORD_M:
+                if not all(math.isfinite(y) for y in floats):
+                    reject(Reason.NON_FINITE)
+                reject(Reason.BAD_FIELD)
         return tuple(floats)
 
     def drone(self, value: object) -> DroneId:

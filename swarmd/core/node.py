@@ -46,6 +46,7 @@ by reason and dropped: it never raises.
 from __future__ import annotations
 
 import enum
+import functools
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -111,12 +112,27 @@ class _Record:
 
 @dataclass
 class _OwnDecision:
-    """Our Decide for the step we left: whether it is out, and which attempts'
-    abstentions it has answered."""
+    """Our decision for the step we left: whether its Decide is out, and which
+    attempts' abstentions it has answered.
 
-    decide: Decide
+    The Decide itself is built when first asked for: its `seen` digests every reveal
+    envelope of the round (a hash each, 99 at n = 100), and nobody needs it before
+    it is released, which is after the step's decisions."""
+
+    header: Header
+    waypoint_enu_m: tuple[float, ...]
+    inliers: tuple[DroneId, ...]
+    outliers: tuple[DroneId, ...]
+    reporters: tuple[DroneId, ...]  # whose reveals we used, ourselves included
+    round: Round
     sent: bool = False
     answered: set[int] = field(default_factory=set)
+
+    @functools.cached_property
+    def decide(self) -> Decide:
+        me, r = self.header.sender, self.round
+        seen = pack_seen((d, r.reveal_digest(d) or b"") for d in self.reporters if d != me)
+        return Decide(self.header, self.waypoint_enu_m, self.inliers, self.outliers, seen)
 
 
 class IllegalTransitionError(RuntimeError):
@@ -479,10 +495,8 @@ class Node:
         ids, points = self.round.points(frozenset(self.excluded))
         threshold = p.threshold_at(self.step, self._live_count())
         self._go(Phase.DECIDE, now)
-        self.solved_with = (
-            tuple((d, tuple(float(x) for x in pos)) for d, pos in zip(ids, points, strict=True)),
-            threshold,
-        )
+        reveals = self.round.reveals  # `points` are their positions, as an array
+        self.solved_with = (tuple((d, reveals[d][0]) for d in ids), threshold)
         if len(ids) < p.dim + 1:
             self._abstain("not_enough_reports")
             return
@@ -503,12 +517,12 @@ class Node:
             self._abstain(result.reason.value)
             self._try_adopt(now)
 
-    def _decide(self, result: Solution, ids: list[DroneId]) -> Decide:
+    def _decide(self, result: Solution, ids: list[DroneId]) -> _OwnDecision:
         inliers = tuple(ids[i] for i in result.inliers)
         outliers = tuple(ids[i] for i in result.outliers)
-        seen = pack_seen((d, self.round.reveal_digest(d) or b"") for d in ids if d != self.me)
         waypoint = tuple(float(x) for x in result.waypoint)
-        decision = Decide(self._header(self.step), waypoint, inliers, outliers, seen)
+        header = self._header(self.step)
+        decision = _OwnDecision(header, waypoint, inliers, outliers, tuple(ids), self.round)
         for drone in outliers:
             self._strike(drone)
         return decision
@@ -562,7 +576,7 @@ class Node:
         inliers: tuple[DroneId, ...],
         outliers: tuple[DroneId, ...],
         *,
-        decision: Decide | None,
+        decision: _OwnDecision | None,
     ) -> None:
         """Leave the step for `waypoint`: our own `decision`, or adopted (None)."""
         adopted = decision is None
@@ -573,7 +587,7 @@ class Node:
             )
         )
         self._release_decide()  # an earlier one, if we adopt this step while still flying
-        self.left_decision = None if decision is None else _OwnDecision(decision)
+        self.left_decision = decision
         if self.step + 1 >= self.params.steps or self.round.abstained - self.excluded:
             self._answer_abstention(self.attempt)  # someone waits, or there is no next point
         self.base = waypoint

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import threading
 import time
 from collections import deque
@@ -56,6 +57,15 @@ RECONNECT_RETRY = "{period_init_ms: 100, period_max_ms: 500, period_increase_fac
 # N = 100 a third of the authenticated fan-in rounds lost messages. Queue more, wait longer.
 TX_DATA_QUEUE_BATCHES = 16
 WAIT_BEFORE_DROP_US = 50_000
+# zenoh runs five thread pools (rx with two workers, tx, net, acc, app); a drone has one
+# link, and every hand-off between them is a context switch per burst. With a hundred
+# processes on two cores those cost more than the parallelism gains: one thread for all
+# of them cut the N = 100 reveal window by about a third (docs/figures.md, "Runtime").
+# A ZENOH_RUNTIME already in the environment wins.
+RUNTIME_ENV = "ZENOH_RUNTIME"
+ONE_THREAD_RUNTIME = (
+    "(rx: (handover: app), tx: (handover: app), net: (handover: app), acc: (handover: app))"
+)
 
 
 def zenoh_config(
@@ -79,6 +89,8 @@ def zenoh_config(
     """
     if mode not in MODES:
         raise ConfigError(f"zenoh mode must be one of {', '.join(MODES)}, not {mode!r}")
+    # Read once, when this process's first session starts: later settings are ignored.
+    os.environ.setdefault(RUNTIME_ENV, ONE_THREAD_RUNTIME)
     if not lease_s > 0:
         raise ConfigError(f"lease must be positive, got {lease_s}")
     for endpoint in (*connect, *listen):
