@@ -11,6 +11,7 @@ import math
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -50,6 +51,41 @@ def test_our_flags_fill_only_what_the_config_file_leaves_unset(tmp_path: Path) -
     plain = zenoh_config("client", lease_s=0.8, multicast=False)
     assert json.loads(plain.get_json("transport/link/tx/lease")) == 800
     assert json.loads(plain.get_json("scouting/multicast/enabled")) is False
+
+
+THREADS_OF_A_SESSION = """
+import json, os, time
+from swarmd.transport.zenoh_bus import zenoh_config
+import zenoh
+session = zenoh.open(zenoh_config("peer", multicast=False))
+time.sleep(0.3)
+tasks = os.listdir("/proc/self/task")
+print(json.dumps(sorted(open(f"/proc/self/task/{t}/comm").read().strip() for t in tasks)))
+session.close()
+"""
+
+
+def _zenoh_threads(runtime: str | None) -> list[str]:
+    env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
+    if runtime is not None:
+        env["ZENOH_RUNTIME"] = runtime
+    out = subprocess.run(
+        [sys.executable, "-c", THREADS_OF_A_SESSION],
+        check=False,
+        env=env,
+        capture_output=True,
+        timeout=60,
+    )
+    assert out.returncode == 0, out.stderr.decode()
+    names = json.loads(out.stdout.decode().strip().splitlines()[-1])
+    return [n for n in names if n != "python"]
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_a_session_runs_zenoh_on_one_thread_unless_the_environment_says_otherwise() -> None:
+    assert _zenoh_threads(None) == ["app-0"]  # rx, tx, net and acc handed over to app
+    own = _zenoh_threads("(app: (worker_threads: 2))")
+    assert {"app-0", "app-1", "net-0"} <= set(own)  # net: not handed over this time
 
 
 # ---- liveliness ----------------------------------------------------------------------------
