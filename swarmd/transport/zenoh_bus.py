@@ -60,8 +60,8 @@ WAIT_BEFORE_DROP_US = 50_000
 # zenoh runs five thread pools (rx with two workers, tx, net, acc, app); a drone has one
 # link, and every hand-off between them is a context switch per burst. With a hundred
 # processes on two cores those cost more than the parallelism gains: one thread for all
-# of them cut the N = 100 reveal window by about a third (docs/figures.md, "Runtime").
-# A ZENOH_RUNTIME already in the environment wins.
+# of them cut the N = 100 reveal window by about a third (docs/figures.md, "One Zenoh
+# thread per process"). A ZENOH_RUNTIME already in the environment wins.
 RUNTIME_ENV = "ZENOH_RUNTIME"
 ONE_THREAD_RUNTIME = (
     "(rx: (handover: app), tx: (handover: app), net: (handover: app), acc: (handover: app))"
