@@ -133,9 +133,9 @@ def _parse_header(  # noqa: PLR0912 - one branch per check, written out (see bel
 ) -> _Envelope:
     """The envelope's header fields, checked; `mission_id=None` skips the mission check.
 
-    Every frame on the bus comes through here, so the checks are written out in line
-    (same order and reasons as `int_in`, `blob` and `text`): at n = 100 a drone parses
-    ten thousand headers a step, and the calls were half of the cost."""
+    Every frame on the bus comes through here (a hundred per drone and phase at
+    n = 100), so the checks are written out in line, in the order and with the reasons
+    of `int_in`, `blob` and `text`: a call costs as much as the check it makes."""
     if type(items) is not list or not items:
         reject(Reason.MALFORMED)
     if type(items[0]) is not int or items[0] != VERSION:
