@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import random
 import statistics
 import sys
 import time
 from collections.abc import Sequence
-
-import numpy as np
 
 from swarmd.vehicle.base import VehicleSpec
 from swarmd.vehicle.kinematic import KinematicVehicle
@@ -33,7 +32,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.legs < 1:
         parser.error("--legs must be at least 1")
     spec = VehicleSpec(0, 3, (0.0, 0.0, 0.0), 15.0, 1.0, 0.5, 0)
-    vehicle = KinematicVehicle(spec, np.random.default_rng(0))
+    vehicle = KinematicVehicle(spec, random.Random(0))
     flying, hovering, polls = [], [], 0
     now = 0.0
     for leg in range(args.legs):

@@ -50,9 +50,11 @@ import numpy as np
 
 from swarmd import codec
 from swarmd.core import events as ev
+from swarmd.core.geometry import IntArray
 from swarmd.core.messages import DroneId, Evidence, Message, Reveal, phase_of
 from swarmd.core.messages import Phase as Kind
 from swarmd.core.node import Node, Phase
+from swarmd.core.randomness import Randomness
 from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.errors import PeerMisbehaved
 from swarmd.hooks import HookOutput, OutgoingHook, Post, WakeAfter
@@ -74,6 +76,21 @@ MAX_WAIT_S = 0.05  # wall: the longest the loop sleeps, so signals are seen prom
 # a protocol frame's key).
 _Sample = tuple[str, bytes, tuple[int, str] | None]
 LEFT_DECIDES_PER_DRONE = 4  # held Decides of the step left (an honest drone sends one per attempt)
+
+
+class SystemRandomness:
+    """The core's `Randomness` in a drone: every draw from the kernel (`os.urandom`).
+
+    Nonces hide positions until they are revealed, so they come from a cryptographic
+    generator, never a seeded one; RANSAC's subsets may as well come from the same."""
+
+    def bytes(self, length: int) -> bytes:
+        return os.urandom(length)
+
+    def integers(self, low: int, high: int, size: tuple[int, int]) -> IntArray:
+        raw = np.frombuffer(os.urandom(8 * size[0] * size[1]), dtype=np.uint64)
+        # The modulo's bias is at most span / 2^64: nil for a few hundred drones.
+        return (raw % np.uint64(high - low)).astype(np.intp).reshape(size) + low
 
 
 @dataclass(frozen=True)
@@ -115,7 +132,7 @@ class Daemon:
         config: DaemonConfig | None = None,
         outgoing: OutgoingHook | None = None,
         clock: Callable[[], float] = time.monotonic,
-        rng: np.random.Generator | None = None,
+        rng: Randomness | None = None,
     ) -> None:
         self.manifest, self.bus, self.vehicle, self.log = manifest, bus, vehicle, log
         self.config = config or DaemonConfig()
@@ -123,9 +140,7 @@ class Daemon:
         self.me = DroneId(clue.drone_id)
         self.mission = manifest.mission_id
         offsets = tuple(step.offset_enu_m for step in clue.steps)
-        # The core's RNG draws the commit nonces, so it is seeded from the OS, not logged.
-        rng = rng or np.random.default_rng(int.from_bytes(os.urandom(16)))
-        self.node = Node(protocol_params(manifest), self.me, offsets, rng)
+        self.node = Node(protocol_params(manifest), self.me, offsets, rng or SystemRandomness())
         self.signer = Signer.from_hex(clue.private_key)
         self.decoder = codec.Decoder.from_manifest(manifest)
         self.macs = PairwiseMacs(self.signer, manifest.drone_keys, self.me, self.mission)
@@ -525,4 +540,12 @@ def _decided_fields(action: ev.Decided) -> dict[str, Any]:
     }
 
 
-__all__ = ["EXIT_ABORTED", "EXIT_CRASHED", "EXIT_FINISHED", "Daemon", "DaemonConfig", "ExitStatus"]
+__all__ = [
+    "EXIT_ABORTED",
+    "EXIT_CRASHED",
+    "EXIT_FINISHED",
+    "Daemon",
+    "DaemonConfig",
+    "ExitStatus",
+    "SystemRandomness",
+]

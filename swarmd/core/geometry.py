@@ -34,6 +34,7 @@ from itertools import combinations
 import numpy as np
 import numpy.typing as npt
 
+from swarmd.core.randomness import Randomness
 from swarmd.core.search_kernels import KERNELS, Kernels
 from swarmd.core.spheres import (
     BoolArray,
@@ -124,7 +125,7 @@ def solve(
     *,
     tolerance_m: float,
     threshold: int,
-    rng: np.random.Generator | None = None,
+    rng: Randomness | None = None,
     ambiguity_m: float | None = None,
     max_outliers: int | None = None,
     exhaustive_limit: int = EXHAUSTIVE_LIMIT,
@@ -211,7 +212,7 @@ class _Search:
         masks = np.vstack([self._candidate_masks(index), self._everyone()])
         return self._settle(masks, masks, "exhaustive", len(index))
 
-    def ransac(self, rng: np.random.Generator, confidence: float) -> SolveResult:
+    def ransac(self, rng: Randomness, confidence: float) -> SolveResult:
         m, dim = self.points.shape
         # Draws are with replacement (fast); duplicates come out degenerate, so the
         # budget is divided by the chance that d + 1 draws are distinct.

@@ -72,6 +72,7 @@ from swarmd.core.messages import (
 )
 from swarmd.core.messages import Phase as Kind
 from swarmd.core.params import ProtocolParams
+from swarmd.core.randomness import Randomness
 from swarmd.core.round import Round, header
 
 
@@ -146,7 +147,7 @@ class Node:
     params: ProtocolParams
     me: DroneId
     offsets: tuple[tuple[float, ...], ...]  # δ_{me,s} for every step (the secret clue)
-    rng: np.random.Generator
+    rng: Randomness  # nonces and RANSAC draws (swarmd.core.randomness)
     phase: Phase = Phase.FLY
     step: int = 0
     attempt: int = 0

@@ -8,11 +8,10 @@ register by name in `VEHICLES`; `swarmd --vehicle NAME` picks one.
 
 from __future__ import annotations
 
+import random
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
-
-import numpy as np
 
 from swarmd.core import events as ev
 from swarmd.errors import VehicleError
@@ -56,7 +55,7 @@ class VehicleSpec:
     seed: int
 
 
-VehicleFactory = Callable[[VehicleSpec, np.random.Generator], Vehicle]
+VehicleFactory = Callable[[VehicleSpec, random.Random], Vehicle]
 VEHICLES: dict[str, VehicleFactory] = {}
 
 
@@ -86,4 +85,4 @@ def make_vehicle(name: str, spec: VehicleSpec) -> Vehicle:
     if factory is None:
         known = ", ".join(sorted(VEHICLES)) or "none"
         raise VehicleError(f"unknown vehicle {name!r} (known: {known})")
-    return factory(spec, np.random.default_rng(spec.seed))
+    return factory(spec, random.Random(spec.seed))

@@ -27,17 +27,17 @@ vehicle dead-reckons without error (no inertial drift is modelled).
 Vectors are tuples of floats and the arithmetic is `math`, not numpy: on vectors of two
 or three elements numpy's per-call overhead made a poll in flight cost 238 µs (77 µs
 now, `benchmarks/vehicle.py`), and on a machine that runs a hundred drones the flying
-ones took that CPU from the peers still deciding. Only the random draws use numpy (the
-generator is shared with the tests).
+ones took that CPU from the peers still deciding. The draws come from the standard
+library's `random.Random` as well, seeded per vehicle: `numpy.random` alone would add
+6.6 MiB to every drone's resident set.
 """
 
 from __future__ import annotations
 
 import math
 import operator
+import random
 from dataclasses import dataclass
-
-import numpy as np
 
 from swarmd.core import events as ev
 from swarmd.vehicle.base import VehicleEvent, VehicleSpec, register
@@ -61,7 +61,7 @@ class KinematicVehicle:
     def __init__(
         self,
         spec: VehicleSpec,
-        rng: np.random.Generator,
+        rng: random.Random,
         options: KinematicOptions | None = None,
     ) -> None:
         self.spec = spec
@@ -213,13 +213,14 @@ class KinematicVehicle:
     def _fix(self) -> tuple[float, ...] | None:
         if self.jammed() or self.rng.random() < self.options.fix_loss:
             return None
-        sigma = self.spec.sigma_m
-        noise = self.rng.normal(scale=WHITE_NOISE_FRACTION * sigma, size=self.spec.dim)
-        believed = self._believed()
-        return tuple(p + b + float(w) for p, b, w in zip(believed, self.bias, noise, strict=True))
+        white, gauss = WHITE_NOISE_FRACTION * self.spec.sigma_m, self.rng.gauss
+        return tuple(
+            p + b + gauss(0.0, white) for p, b in zip(self._believed(), self.bias, strict=True)
+        )
 
     def _draw_bias(self) -> Vector:
-        return tuple(float(x) for x in self.rng.normal(scale=self.spec.sigma_m, size=self.spec.dim))
+        gauss, sigma = self.rng.gauss, self.spec.sigma_m
+        return tuple(gauss(0.0, sigma) for _ in range(self.spec.dim))
 
 
 def _add(a: Vector, b: Vector) -> Vector:

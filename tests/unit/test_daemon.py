@@ -8,6 +8,7 @@ Nothing sleeps and nothing touches a socket: a whole mission runs in about a sec
 from __future__ import annotations
 
 import json
+import random
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -115,7 +116,7 @@ def make_daemon(
 ) -> Daemon:
     manifest, clue = planned.manifest, planned.clues[drone]
     spec = spec_for(manifest, drone, seed=drone)
-    vehicle = KinematicVehicle(spec, np.random.default_rng(drone))
+    vehicle = KinematicVehicle(spec, random.Random(drone))
     log = EventLog(log_dir / f"drone-{drone}.jsonl", drone, wall_clock=network.clock)
     config = kwargs.pop("config", DaemonConfig(time_scale=TIME_SCALE, start_wait_s=5.0))
     return Daemon(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import random
 import runpy
 from pathlib import Path
 
@@ -31,7 +32,7 @@ SPEC = VehicleSpec(
 
 
 def vehicle(options: KinematicOptions | None = None, seed: int = 1) -> KinematicVehicle:
-    return KinematicVehicle(SPEC, np.random.default_rng(seed), options)
+    return KinematicVehicle(SPEC, random.Random(seed), options)
 
 
 def run(v: KinematicVehicle, until_s: float, dt_s: float = 0.1) -> list[ev.Arrived | ev.Fix]:

@@ -7,10 +7,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from launcher.plan import PlanRequest, plan_mission, write_mission
 from swarmd.cli import main
+from swarmd.daemon import SystemRandomness
 
 
 @pytest.fixture(scope="module")
@@ -123,3 +125,35 @@ def test_drone_processes_do_not_load_openssl(entry: str) -> None:
     )
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_a_drone_never_loads_numpy_random() -> None:
+    # 6.6 MiB of every drone's resident set (swarmd.core.randomness): its nonces, its
+    # RANSAC draws (30 reports are too many for the exhaustive search) and its
+    # vehicle's GNSS noise all come from elsewhere.
+    probe = """
+import sys
+import numpy as np
+import swarmd.cli
+from swarmd.core.geometry import Solution, solve
+from swarmd.daemon import SystemRandomness
+from swarmd.vehicle.base import VehicleSpec, make_vehicle
+angles = np.linspace(0.0, 6.0, 30)
+points = np.column_stack([50 * np.cos(angles), 50 * np.sin(angles), 0.3 * angles])
+rng = SystemRandomness()
+result = solve(points, [0.0, 0.0, 1.0], tolerance_m=2.0, threshold=25, rng=rng)
+assert isinstance(result, Solution) and result.method == "ransac", result
+assert len(rng.bytes(16)) == 16
+vehicle = make_vehicle("kinematic", VehicleSpec(0, 3, (0.0, 0.0, 0.0), 15.0, 1.0, 0.5, 7))
+vehicle.goto((30.0, 0.0, 0.0))
+assert any(type(e).__name__ == "Fix" for e in vehicle.poll(5.0))
+print("numpy.random" in sys.modules)
+"""
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_system_randomness_draws_in_range_and_covers_it() -> None:
+    draws = SystemRandomness().integers(3, 10, size=(500, 4))
+    assert draws.shape == (500, 4) and draws.dtype == np.intp
+    assert set(np.unique(draws).tolist()) == set(range(3, 10))
