@@ -382,8 +382,8 @@ class Node:
             self._poll_once(now)
             if (self.phase, self.step, self.attempt) != before:
                 continue
-            if not self._adoption_due:
-                return
+            if not self._adoption_due or self.phase in (Phase.DONE, Phase.ABORTED):
+                return  # nothing to adopt, or nothing left to adopt for
             self._adoption_due = False
             self._try_adopt(now)  # a drone that decided itself has moved on already
 

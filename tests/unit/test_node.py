@@ -489,6 +489,23 @@ def test_the_final_decision_goes_out_at_once() -> None:
     assert first.header.step == 0 and final.header.step == 1 and phase(node) is Phase.DONE
 
 
+def test_a_batch_that_completes_the_last_steps_reveals_finishes_once() -> None:
+    # The last reveals and peers' decisions in one drain: solving finishes the mission,
+    # and the decisions behind them must not make us "adopt" and finish again.
+    node = make_node()
+    decide_step_0(node)
+    at = node.phase_since
+    measure(node, at + 5)
+    for i, peer in enumerate(PEERS):
+        node.handle(rx(at + 7 + 0.1 * i, commit(peer, step=1)))
+    batch = [rx(at + 9, reveal(peer, step=1)) for peer in PEERS]
+    batch += [rx(at + 9, decide(peer, Q[1], step=1)) for peer in PEERS[:3]]
+    actions = node.handle_all(batch)
+    assert len(of_type(actions, ev.Finished)) == 1 and phase(node) is Phase.DONE
+    (decided,) = of_type(actions, ev.Decided)
+    assert isinstance(decided, ev.Decided) and not decided.adopted
+
+
 def test_a_drone_that_never_reaches_its_next_point_still_sends_its_decision() -> None:
     node = make_node()
     own = decide_step_0(node)
