@@ -75,6 +75,9 @@ MAX_WAIT_S = 0.05  # wall: the longest the loop sleeps, so signals are seen prom
 # A drained frame: key, payload, and the (step, phase segment) its key names (None: not
 # a protocol frame's key).
 _Sample = tuple[str, bytes, tuple[int, str] | None]
+# The phases whose core wants the vehicle's events (arrival, fixes) as they happen. In
+# the others the loop need not wake for them: it polls on its next turn anyway.
+_VEHICLE_PHASES = frozenset({Phase.FLY, Phase.MEASURE})
 LEFT_DECIDES_PER_DRONE = 4  # held Decides of the step left (an honest drone sends one per attempt)
 
 
@@ -225,13 +228,13 @@ class Daemon:
         if self.t0 is None or self.status is not None:
             return MAX_WAIT_S
         now = self.mission_time(wall)
-        due = [now + self.vehicle.poll_interval_s]
+        due = [now + self.vehicle.poll_interval_s] if self.node.phase in _VEHICLE_PHASES else []
         deadline = self.node.next_deadline()
         if deadline is not None:
             due.append(deadline)
         if self._timers:
             due.append(self._timers[0].due_s)
-        wait = (min(due) - now) / self.config.time_scale
+        wait = (min(due, default=now + MAX_WAIT_S) - now) / self.config.time_scale
         return max(0.0, min(wait, self._next_telemetry - wall, MAX_WAIT_S))
 
     @property
