@@ -17,7 +17,10 @@ For every N (d = 3, K = 5 waypoints unless `--waypoints` says otherwise, no zomb
      floor of one phase;
   3. samples every drone process's peak RSS (VmHWM), PSS and private dirty memory
      (/proc/<pid>/smaps_rollup) while it runs, and takes the launcher's start-up time
-     from summary.json (invocation until every drone has logged `start`).
+     from summary.json (invocation until every drone has logged `start`). The sampler
+     is a thread at the lowest priority that reads smaps_rollup only every
+     SMAPS_EVERY-th sweep: at N = 100 a sweep of it took 116 ms of CPU at full priority,
+     which the swarm's consensus windows paid for and the fan-in's did not.
 It prints one JSON document. `--quick` flies N = 10 only, with 2 waypoints. Each step is
 one consensus sample, so comparing two versions of the code wants more waypoints than
 the issue's five: a p50 of five samples moves by 10-30 % between runs of the same code.
@@ -70,6 +73,10 @@ MEMORY = {
     "pss": ("smaps_rollup", "Pss:"),
     "private": ("smaps_rollup", "Private_Dirty:"),
 }
+SAMPLE_PERIOD_S = 0.5
+# Reading smaps_rollup makes the kernel walk every mapping: 0.76 ms per drone process
+# against 35 µs for status. VmHWM, the target, is a peak the kernel keeps itself.
+SMAPS_EVERY = 10
 RUN_TIMEOUT_S = 900.0
 
 
@@ -160,18 +167,19 @@ def fly(mission: Path, scale: float) -> dict[str, Any]:
     with summary_out.open("wb") as out:
         launcher = subprocess.Popen(argv, stdout=out, stderr=subprocess.DEVNULL)
     peaks: dict[int, dict[str, int]] = {}
+    done = threading.Event()
+    sampler = threading.Thread(target=_sample_drones, args=(mission, peaks, done), daemon=True)
+    sampler.start()
     try:
-        deadline = time.monotonic() + RUN_TIMEOUT_S
-        while launcher.poll() is None and time.monotonic() < deadline:
-            for proc in _processes(mission):
-                if proc["role"] != "router":
-                    _sample_memory(proc["pid"], peaks.setdefault(proc["pid"], {}))
-            time.sleep(0.5)
-        launcher.wait(timeout=60)
+        launcher.wait(timeout=RUN_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        pass
     finally:
         if launcher.poll() is None:
             launcher.terminate()
             launcher.wait()
+        done.set()
+        sampler.join()
     summary = json.loads(summary_out.read_text())
     return {
         "success": summary["success"],
@@ -210,15 +218,30 @@ def _processes(mission: Path) -> list[dict[str, Any]]:
         return []
 
 
-def _sample_memory(pid: int, peak: dict[str, int]) -> None:
-    """Keep the peak of each MEMORY figure of `pid` (KiB) seen so far."""
-    for kind, (path, field) in MEMORY.items():
+def _sample_drones(mission: Path, peaks: dict[int, dict[str, int]], done: threading.Event) -> None:
+    """Every SAMPLE_PERIOD_S until `done`: each drone's MEMORY figures into `peaks`."""
+    # Niceness is per thread on Linux: only this thread yields, to everything else.
+    os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
+    sweep = 0
+    while not done.wait(SAMPLE_PERIOD_S if sweep else 0.0):
+        files = ("status", "smaps_rollup") if sweep % SMAPS_EVERY == 0 else ("status",)
+        for proc in _processes(mission):
+            if proc["role"] != "router":
+                _sample_memory(proc["pid"], peaks.setdefault(proc["pid"], {}), files)
+        sweep += 1
+
+
+def _sample_memory(pid: int, peak: dict[str, int], files: Sequence[str]) -> None:
+    """Keep the peak (KiB) of each MEMORY figure of `pid` read from `files`."""
+    for name in files:
         try:
-            for line in Path(f"/proc/{pid}/{path}").read_text().splitlines():
-                if line.startswith(field):
-                    peak[kind] = max(peak.get(kind, 0), int(line.split()[1]))
+            text = Path(f"/proc/{pid}/{name}").read_text()
         except OSError:
             return  # it has exited: its peaks so far stand
+        for line in text.splitlines():
+            for kind, (path, field) in MEMORY.items():
+                if path == name and line.startswith(field):
+                    peak[kind] = max(peak.get(kind, 0), int(line.split()[1]))
 
 
 def _spread(kib: list[int]) -> dict[str, float] | None:
