@@ -5,7 +5,8 @@ The core never reaches for global randomness; whoever builds a `Node` hands it a
 seed theirs so that runs repeat. A drone process passes `swarmd.daemon.SystemRandomness`
 instead, the kernel's generator: a nonce must be unpredictable to the peers it hides a
 position from, which a seeded PCG64 does not promise, and the drone then never imports
-`numpy.random` (6.6 MiB of its resident set, docs/figures.md "Memory").
+`numpy.random` (2.2-6.6 MiB of its resident set, depending on the page cache:
+docs/figures.md "Memory").
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ or three elements numpy's per-call overhead made a poll in flight cost 238 µs (
 now, `benchmarks/vehicle.py`), and on a machine that runs a hundred drones the flying
 ones took that CPU from the peers still deciding. The draws come from the standard
 library's `random.Random` as well, seeded per vehicle: `numpy.random` alone would add
-6.6 MiB to every drone's resident set.
+2.2-6.6 MiB to every drone's resident set.
 """
 
 from __future__ import annotations

@@ -128,7 +128,7 @@ def test_drone_processes_do_not_load_openssl(entry: str) -> None:
 
 
 def test_a_drone_never_loads_numpy_random() -> None:
-    # 6.6 MiB of every drone's resident set (swarmd.core.randomness): its nonces, its
+    # 2.2-6.6 MiB of a drone's resident set (swarmd.core.randomness): its nonces, its
     # RANSAC draws (30 reports are too many for the exhaustive search) and its
     # vehicle's GNSS noise all come from elsewhere.
     probe = """
