@@ -234,7 +234,7 @@ class Daemon:
             due.append(deadline)
         if self._timers:
             due.append(self._timers[0].due_s)
-        wait = (min(due, default=now + MAX_WAIT_S) - now) / self.config.time_scale
+        wait = (min(due, default=float("inf")) - now) / self.config.time_scale
         return max(0.0, min(wait, self._next_telemetry - wall, MAX_WAIT_S))
 
     @property
