@@ -211,6 +211,26 @@ def test_telemetry_is_published_a_few_times_a_second(
     assert set(reports[-1]) == {"drone", "step", "attempt", "phase", "pos_enu_m", "t_mission"}
 
 
+def test_the_loop_wakes_for_fixes_only_while_the_core_uses_them(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    # Flying and measuring, the next fix bounds the sleep; from committing until the
+    # next flight only deadlines, timers and telemetry do (here: MAX_WAIT_S).
+    config = DaemonConfig(time_scale=TIME_SCALE, start_wait_s=5.0, telemetry_period_s=60.0)
+    daemons = [make_daemon(planned, network, i, log_dir, config=config) for i in range(5)]
+    fix_wait = daemons[0].vehicle.poll_interval_s / TIME_SCALE
+    waits: dict[NodePhase, set[float]] = {}
+    for _ in range(10_000):
+        for d in daemons:
+            d.turn()
+        if daemons[0].node.phase is NodePhase.DONE:
+            break
+        waits.setdefault(daemons[0].node.phase, set()).add(round(daemons[0].wait_s(), 6))
+        network.clock.now += max(min(d.wait_s() for d in daemons), 1e-3)
+    assert max(waits[NodePhase.FLY] | waits[NodePhase.MEASURE]) <= fix_wait
+    assert max(waits[NodePhase.COMMIT]) > fix_wait
+
+
 def test_a_drone_that_vanishes_is_dropped_and_the_rest_finish(
     planned: PlannedMission, network: FakeNetwork, log_dir: Path
 ) -> None:
