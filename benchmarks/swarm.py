@@ -47,7 +47,7 @@ from typing import Any
 import zenoh
 
 from launcher import cli
-from launcher.local import Supervisor, endpoint, free_ports
+from launcher.local import DRONE_NICE, Supervisor, endpoint, free_ports
 from launcher.provenance import code_state, machine
 from swarmd import codec
 from swarmd.codec import Decoder
@@ -269,7 +269,9 @@ def fan_in(n: int, rounds: int, period_s: float, *, verify: bool) -> dict[str, A
             argv = [sys.executable, __file__, "--fanin-worker", "--me", str(i), "--n", str(n)]
             argv += ["--router", endpoint(port), "--mission", mission, "--period", str(period_s)]
             argv += ["--rounds", str(rounds), *(["--verify"] if verify else [])]
-            workers.append(supervisor.spawn(f"w{i}", "worker", argv, out / f"w{i}.out"))
+            # At the drones' priority, as `swarm run` starts them: the router outranks both.
+            worker = supervisor.spawn(f"w{i}", "worker", argv, out / f"w{i}.out", nice=DRONE_NICE)
+            workers.append(worker)
         _go(mission, port, n, period_s)
         deadline = time.monotonic() + 120 + rounds * period_s
         while any(w.returncode is None for w in workers) and time.monotonic() < deadline:

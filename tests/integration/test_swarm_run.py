@@ -218,10 +218,18 @@ def test_zombies_over_the_budget_abort_and_never_follow_a_fake(
 # ---- faults --------------------------------------------------------------------------------
 
 
+def niceness(pid: int) -> int:
+    return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[16])
+
+
 def test_kill_9_of_a_drone_mid_step(mission_2d: Path, tmp_path: Path, runs: Runs) -> None:
     mission = copy_mission(mission_2d, tmp_path / "kill")
     run = runs.start(mission)
     wait_until(run.started, START_S, "every drone to start")
+    # The router keeps the launcher's priority; the drones it serves take the lowest
+    # (launcher.local.DRONE_NICE), so that it is never starved behind them.
+    assert niceness(run.pid_of("router")) == niceness(run.popen.pid)
+    assert {niceness(run.pid_of(f"drone-{d}")) for d in run.honest()} == {19}
     victim = run.honest()[-1]
     wait_until(lambda: at_step(mission, victim, 1, "commit"), MISSION_S, "step 1 commits")
     os.kill(run.pid_of(f"drone-{victim}"), signal.SIGKILL)
