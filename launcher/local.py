@@ -45,13 +45,10 @@ ROUTER_READY_S = 15.0
 ROUTER_BANNER = "router listening on"
 PEER_SEEDS = 2  # peers each drone connects to; gossip finds the others
 # The router is every drone's only link: on a loaded machine it must not starve
-# behind its own clients, or their messages back up and Zenoh drops them. Linux
-# shares a busy CPU by weight per task, and a hundred drones at nice 5 (weight 335
-# each, against the router's 1024 at nice 0) left the router about 3 % of the CPU
-# while they decoded: it waited 48 s and ran 6 s in a 4-step N = 100 mission, and each
-# step's Reveals reached the drones late. At nice 19 (weight 15) they leave it about
-# 40 % (docs/figures.md, "Drones at nice 19"). Unprivileged, like any raise of nice.
-DRONE_NICE = 19
+# behind its own clients, or their messages back up and Zenoh drops them. Nice 19
+# (the router's share of a busy CPU at N = 100 up from about 3 % to 40 %) read no
+# better at N = 100 (docs/figures.md, "Drones at nice 19").
+DRONE_NICE = 5
 _PR_SET_PDEATHSIG = 1
 
 

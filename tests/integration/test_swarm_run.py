@@ -29,6 +29,7 @@ import pytest
 
 from adversary import cli as adversary_cli
 from launcher import cli
+from launcher.local import DRONE_NICE
 from tests.integration.conftest import wait_until
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
@@ -226,10 +227,12 @@ def test_kill_9_of_a_drone_mid_step(mission_2d: Path, tmp_path: Path, runs: Runs
     mission = copy_mission(mission_2d, tmp_path / "kill")
     run = runs.start(mission)
     wait_until(run.started, START_S, "every drone to start")
-    # The router keeps the launcher's priority; the drones it serves take the lowest
-    # (launcher.local.DRONE_NICE), so that it is never starved behind them.
-    assert niceness(run.pid_of("router")) == niceness(run.popen.pid)
-    assert {niceness(run.pid_of(f"drone-{d}")) for d in run.honest()} == {19}
+    # The router keeps the launcher's priority, and the drones it serves are below
+    # it (launcher.local.DRONE_NICE), so that it is not starved behind them.
+    router = niceness(run.pid_of("router"))
+    assert router == niceness(run.popen.pid)
+    drones = {niceness(run.pid_of(f"drone-{d}")) for d in run.honest()}
+    assert drones == {min(19, router + DRONE_NICE)} and DRONE_NICE > 0
     victim = run.honest()[-1]
     wait_until(lambda: at_step(mission, victim, 1, "commit"), MISSION_S, "step 1 commits")
     os.kill(run.pid_of(f"drone-{victim}"), signal.SIGKILL)
