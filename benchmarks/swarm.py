@@ -51,7 +51,7 @@ from launcher.local import DRONE_NICE, Supervisor, endpoint, free_ports
 from launcher.provenance import code_state, machine
 from swarmd import codec
 from swarmd.codec import Decoder
-from swarmd.core.messages import DroneId, Header, Phase, Reveal
+from swarmd.core.messages import DroneId, Header, MessageKind, Reveal
 from swarmd.crypto import MAC_BYTES, PairwiseMacs, Signer
 from swarmd.transport import keys
 from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
@@ -345,7 +345,7 @@ def fanin_worker(args: argparse.Namespace) -> int:
                 continue
             r = int((time.time() - t0) // period)
             if 0 <= r < rounds and pub[r] is None:
-                key = keys.message(args.mission, r, Phase.REVEAL, DroneId(me))
+                key = keys.message(args.mission, r, MessageKind.REVEAL, DroneId(me))
                 payload = _reveal(args.mission, r, me, signers[me], macs) if args.verify else bare
                 pub[r] = time.time()
                 bus.publish(key, payload)

@@ -77,7 +77,15 @@ from swarmd.codec_fields import (
     text,
     wire_body,
 )
-from swarmd.core.messages import NONCE_BYTES, DroneId, Evidence, Header, Message, Phase, phase_of
+from swarmd.core.messages import (
+    NONCE_BYTES,
+    DroneId,
+    Evidence,
+    Header,
+    Message,
+    MessageKind,
+    kind_of,
+)
 from swarmd.crypto import MAC_BYTES, SIGNATURE_BYTES, PairwiseMacs, Signer, Verifier
 from swarmd.errors import MissionError, PeerMisbehaved
 from swarmd.mission import Manifest
@@ -91,7 +99,7 @@ MAX_ENVELOPE_BYTES = 2 * MAX_MESSAGE_BYTES + 512  # an Evidence quoting two full
 
 class _Envelope(NamedTuple):
     header: Header
-    phase: Phase
+    phase: MessageKind
     body: Body
     signature: bytes
 
@@ -174,7 +182,7 @@ def _parse_header(  # noqa: PLR0912 - one branch per check, written out (see bel
     return _Envelope(Header(mission, step, attempt, DroneId(sender)), kind, body, signature)
 
 
-_PHASES = {int(p): p for p in Phase}
+_PHASES = {int(p): p for p in MessageKind}
 
 
 def _parse_body(envelope: _Envelope, rules: Rules) -> Message:
@@ -184,8 +192,8 @@ def _parse_body(envelope: _Envelope, rules: Rules) -> Message:
     return schema.build(envelope.header, envelope.body, rules)
 
 
-def _check_size(size: int, phase: Phase) -> None:
-    if size > (MAX_ENVELOPE_BYTES if phase is Phase.EVIDENCE else MAX_MESSAGE_BYTES):
+def _check_size(size: int, phase: MessageKind) -> None:
+    if size > (MAX_ENVELOPE_BYTES if phase is MessageKind.EVIDENCE else MAX_MESSAGE_BYTES):
         reject(Reason.OVERSIZED)
 
 
@@ -197,7 +205,7 @@ def encode(message: Message, signer: Signer) -> bytes:
     coordinates, wrong byte lengths, duplicate ids, text too long, or oversized.
     Encoding is deterministic, so re-encoding a message gives the same bytes.
     """
-    h, phase = message.header, phase_of(message)
+    h, phase = message.header, kind_of(message)
     # operator.index, not int(): numpy integers pass, a float step is our bug and raises.
     items: list[object] = [VERSION, h.mission_id, index(h.step), index(h.attempt), int(phase)]
     items += [index(h.sender), wire_body(message)]
@@ -396,8 +404,8 @@ def _open(evidence: Evidence, envelope: bytes, decoder: Decoder) -> Message:
     return message
 
 
-def _slot(message: Message) -> tuple[int, int, Phase]:
-    return message.header.step, message.header.attempt, phase_of(message)
+def _slot(message: Message) -> tuple[int, int, MessageKind]:
+    return message.header.step, message.header.attempt, kind_of(message)
 
 
 __all__ = [

@@ -25,7 +25,7 @@ from swarmd.core.messages import (
     Evidence,
     Header,
     Message,
-    Phase,
+    MessageKind,
     Reveal,
     Withdraw,
 )
@@ -220,13 +220,13 @@ class Schema(NamedTuple):
     build: Callable[[Header, Body, Rules], Message]
 
 
-SCHEMAS: dict[Phase, Schema] = {
-    Phase.COMMIT: Schema(("h",), _commit),
-    Phase.REVEAL: Schema(("p", "n"), _reveal),
-    Phase.WITHDRAW: Schema(("r",), _withdraw),
-    Phase.DECIDE: Schema(("q", "i", "o", "s"), _decide),
-    Phase.ABSTAIN: Schema(("r",), _abstain),
-    Phase.EVIDENCE: Schema(("a", "e"), _evidence),
+SCHEMAS: dict[MessageKind, Schema] = {
+    MessageKind.COMMIT: Schema(("h",), _commit),
+    MessageKind.REVEAL: Schema(("p", "n"), _reveal),
+    MessageKind.WITHDRAW: Schema(("r",), _withdraw),
+    MessageKind.DECIDE: Schema(("q", "i", "o", "s"), _decide),
+    MessageKind.ABSTAIN: Schema(("r",), _abstain),
+    MessageKind.EVIDENCE: Schema(("a", "e"), _evidence),
 }
 
 

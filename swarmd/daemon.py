@@ -51,8 +51,7 @@ import numpy as np
 from swarmd import codec
 from swarmd.core import events as ev
 from swarmd.core.geometry import IntArray
-from swarmd.core.messages import DroneId, Evidence, Message, Reveal, phase_of
-from swarmd.core.messages import Phase as Kind
+from swarmd.core.messages import DroneId, Evidence, Message, MessageKind, Reveal, kind_of
 from swarmd.core.node import Node, Phase
 from swarmd.core.randomness import Randomness
 from swarmd.crypto import PairwiseMacs, Signer
@@ -68,9 +67,9 @@ from swarmd.vehicle.base import Vehicle
 EXIT_FINISHED = 0
 EXIT_ABORTED = 1
 EXIT_CRASHED = 70  # EX_SOFTWARE: our own bug; the traceback is on stderr
-_EVIDENCE = keys.phase_segment(Kind.EVIDENCE)
-_DECIDE = keys.phase_segment(Kind.DECIDE)
-_ABSTAIN = keys.phase_segment(Kind.ABSTAIN)
+_EVIDENCE = keys.phase_segment(MessageKind.EVIDENCE)
+_DECIDE = keys.phase_segment(MessageKind.DECIDE)
+_ABSTAIN = keys.phase_segment(MessageKind.ABSTAIN)
 MAX_WAIT_S = 0.05  # wall: the longest the loop sleeps, so signals are seen promptly
 # A drained frame: key, payload, and the (step, phase segment) its key names (None: not
 # a protocol frame's key).
@@ -323,7 +322,7 @@ class Daemon:
         anyway). On two cores shared by a hundred drones, a loop turn for each one
         took CPU from the peers still solving that step."""
         if self.outgoing is None and step >= 1:
-            self.bus.quiet((keys.phase_prefix(self.mission, step - 1, Kind.DECIDE),))
+            self.bus.quiet((keys.phase_prefix(self.mission, step - 1, MessageKind.DECIDE),))
 
     def _check_left_decides(self, now: float) -> None:
         """Hand the core the Decides of the step we left once we are at our next point.
@@ -498,7 +497,7 @@ class Daemon:
             self.bus.publish(post.key or self._key_of(post.payload), post.payload)
             return
         h = post.payload.header
-        key = post.key or keys.message(self.mission, h.step, phase_of(post.payload), h.sender)
+        key = post.key or keys.message(self.mission, h.step, kind_of(post.payload), h.sender)
         self.bus.publish(key, codec.frame(codec.encode(post.payload, self.signer), self.macs))
         if isinstance(post.payload, Reveal):
             now = self.mission_time(self.clock())
@@ -509,7 +508,7 @@ class Daemon:
             m = self.decoder.decode(codec.unframe(frame, self.decoder.roster))
         except (PeerMisbehaved, ValueError):
             return keys.raw_message(self.mission, self.node.step, self.me)
-        return keys.message(self.mission, m.header.step, phase_of(m), m.header.sender)
+        return keys.message(self.mission, m.header.step, kind_of(m), m.header.sender)
 
     def _telemetry(self, wall: float, now: float) -> None:
         if wall < self._next_telemetry:

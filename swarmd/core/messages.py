@@ -25,7 +25,7 @@ SEEN_DIGEST_BYTES = 8
 SEEN_ENTRY_BYTES = 1 + SEEN_DIGEST_BYTES  # one `Decide.seen` entry: id byte, digest
 
 
-class Phase(enum.IntEnum):
+class MessageKind(enum.IntEnum):
     """The message kinds, one per protocol phase that publishes."""
 
     COMMIT = 1
@@ -114,18 +114,18 @@ class Evidence:
 
 Message = Commit | Reveal | Withdraw | Decide | Abstain | Evidence
 
-PHASE_OF: dict[type[Message], Phase] = {
-    Commit: Phase.COMMIT,
-    Reveal: Phase.REVEAL,
-    Withdraw: Phase.WITHDRAW,
-    Decide: Phase.DECIDE,
-    Abstain: Phase.ABSTAIN,
-    Evidence: Phase.EVIDENCE,
+KIND_OF: dict[type[Message], MessageKind] = {
+    Commit: MessageKind.COMMIT,
+    Reveal: MessageKind.REVEAL,
+    Withdraw: MessageKind.WITHDRAW,
+    Decide: MessageKind.DECIDE,
+    Abstain: MessageKind.ABSTAIN,
+    Evidence: MessageKind.EVIDENCE,
 }
 
 
-def phase_of(message: Message) -> Phase:
-    return PHASE_OF[type(message)]
+def kind_of(message: Message) -> MessageKind:
+    return KIND_OF[type(message)]
 
 
 _COUNTERS = struct.Struct(">qqq")  # step, attempt, sender

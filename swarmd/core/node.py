@@ -64,13 +64,13 @@ from swarmd.core.messages import (
     Evidence,
     Header,
     Message,
+    MessageKind,
     Reveal,
     Withdraw,
     commitment_digest,
+    kind_of,
     pack_seen,
-    phase_of,
 )
-from swarmd.core.messages import Phase as Kind
 from swarmd.core.params import ProtocolParams
 from swarmd.core.randomness import Randomness
 from swarmd.core.round import Round, header
@@ -99,7 +99,7 @@ TRANSITIONS: dict[Phase, frozenset[Phase]] = {
     Phase.ABORTED: frozenset(),
 }
 BUFFER_PER_DRONE = 16  # messages held for a later step or attempt, per roster member
-RecordKey = tuple[DroneId, int, int, Kind]
+RecordKey = tuple[DroneId, int, int, MessageKind]
 
 
 @dataclass
@@ -326,8 +326,8 @@ class Node:
 
         Returns False when the message must go no further: a duplicate, or the second
         half of an equivocation (which is proved and excludes the sender)."""
-        kind = phase_of(msg)
-        if kind is Kind.EVIDENCE:
+        kind = kind_of(msg)
+        if kind is MessageKind.EVIDENCE:
             return True  # a drone may publish several pieces of evidence per step
         h = msg.header
         key = (h.sender, h.step, h.attempt, kind)

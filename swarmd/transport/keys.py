@@ -10,21 +10,21 @@ geoswarm/<mission>/adv/<channel>              colluding zombies' private channel
 
 from __future__ import annotations
 
-from swarmd.core.messages import DroneId, Phase
+from swarmd.core.messages import DroneId, MessageKind
 
 ROOT = "geoswarm"
 
 
-def message(mission: str, step: int, phase: Phase, drone: DroneId) -> str:
+def message(mission: str, step: int, phase: MessageKind, drone: DroneId) -> str:
     return f"{phase_prefix(mission, step, phase)}{int(drone)}"
 
 
-def phase_prefix(mission: str, step: int, phase: Phase) -> str:
+def phase_prefix(mission: str, step: int, phase: MessageKind) -> str:
     """What every `message` key of one step and phase starts with."""
     return f"{ROOT}/{mission}/s/{step}/{phase_segment(phase)}/"
 
 
-def phase_segment(phase: Phase) -> str:
+def phase_segment(phase: MessageKind) -> str:
     """How `phase` is spelled in a `message` key."""
     return phase.name.lower()
 

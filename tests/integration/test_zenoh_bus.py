@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from swarmd.core.messages import DroneId, Phase
+from swarmd.core.messages import DroneId, MessageKind
 from swarmd.mission import load_manifest
 from swarmd.replay import read_log, replay
 from swarmd.transport import keys
@@ -179,8 +179,8 @@ def test_quiet_samples_are_queued_without_waking_the_loop(
     time.sleep(1.0)  # the warm-up's last copies are in
     receiver.wait(0.0)  # and no longer signalled
     receiver.drain()
-    left = keys.message(mid, 0, Phase.DECIDE, DroneId(0))
-    receiver.quiet((keys.phase_prefix(mid, 0, Phase.DECIDE),))
+    left = keys.message(mid, 0, MessageKind.DECIDE, DroneId(0))
+    receiver.quiet((keys.phase_prefix(mid, 0, MessageKind.DECIDE),))
     sender.publish(left, b"held")
     time.sleep(1.0)  # long enough for it to arrive
     started = time.monotonic()
@@ -192,7 +192,7 @@ def test_quiet_samples_are_queued_without_waking_the_loop(
 
 def assert_flows(sender: ZenohBus, receiver: ZenohBus, mid: str, payload: bytes) -> None:
     """Publish until the receiver gets it (samples sent while reconnecting are lost)."""
-    key = keys.message(mid, 0, Phase.COMMIT, DroneId(0))
+    key = keys.message(mid, 0, MessageKind.COMMIT, DroneId(0))
 
     def arrived() -> bool:
         sender.publish(key, payload)

@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 from launcher.plan import PlannedMission
 from launcher.sim import SimConfig
 from swarmd import codec
-from swarmd.core.messages import DroneId, Evidence, Message, Phase, phase_of
+from swarmd.core.messages import DroneId, Evidence, Message, MessageKind, kind_of
 from swarmd.errors import PeerMisbehaved
 from swarmd.mission import Manifest
 from tests.sim.conftest import STRATEGIES, WAYPOINTS, Flight, fly, paper_bound, scenarios
@@ -73,11 +73,11 @@ def proven(flight: Flight) -> set[DroneId]:
 def first_equivocations(flight: Flight) -> dict[DroneId, int]:
     """Each sender that put two different envelopes for one (step, attempt, kind) on the
     bus, and the first step at which it did."""
-    slots: dict[tuple[DroneId, int, int, Phase], set[bytes]] = {}
+    slots: dict[tuple[DroneId, int, int, MessageKind], set[bytes]] = {}
     for raw, m in decoded(flight):
         if not isinstance(m, Evidence):
             h = m.header
-            slots.setdefault((h.sender, h.step, h.attempt, phase_of(m)), set()).add(raw)
+            slots.setdefault((h.sender, h.step, h.attempt, kind_of(m)), set()).add(raw)
     first: dict[DroneId, int] = {}
     for (sender, step, _, _), envelopes in slots.items():
         if len(envelopes) > 1:

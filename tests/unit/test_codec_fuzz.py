@@ -16,7 +16,7 @@ from swarmd.core.messages import (
     DroneId,
     Evidence,
     Message,
-    Phase,
+    MessageKind,
 )
 from swarmd.errors import PeerMisbehaved
 from tests.unit.codec_cases import (
@@ -134,7 +134,7 @@ bodies = st.lists(st.sampled_from([*plausible, "x"]), unique=True, max_size=5).f
 
 def shaped_body(phase: int) -> st.SearchStrategy[object]:
     """Bodies with exactly the phase's keys, so the checks behind the key check get fuzzed."""
-    keys = SCHEMAS[Phase(phase)].keys if phase in set(Phase) else ()
+    keys = SCHEMAS[MessageKind(phase)].keys if phase in set(MessageKind) else ()
     return st.fixed_dictionaries({k: plausible[k] for k in keys})
 
 

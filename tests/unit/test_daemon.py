@@ -22,7 +22,7 @@ from launcher.logs import read_log as fold_log
 from launcher.plan import PlannedMission, PlanRequest, plan_mission
 from swarmd.codec import encode, frame
 from swarmd.core import events as ev
-from swarmd.core.messages import DroneId, Evidence, Header, Message, Phase, Reveal, Withdraw
+from swarmd.core.messages import DroneId, Evidence, Header, Message, MessageKind, Reveal, Withdraw
 from swarmd.core.node import Node
 from swarmd.core.node import Phase as NodePhase
 from swarmd.crypto import PairwiseMacs, Signer
@@ -329,7 +329,12 @@ def test_frames_for_a_finished_step_are_dropped_by_key_but_evidence_and_its_deci
     assert daemons[0].node.phase is NodePhase.FLY
     garbage = b"\xc1 not msgpack"
     before = daemons[0].rejections
-    for phase in (Phase.COMMIT, Phase.DECIDE, Phase.EVIDENCE, Phase.ABSTAIN):
+    for phase in (
+        MessageKind.COMMIT,
+        MessageKind.DECIDE,
+        MessageKind.EVIDENCE,
+        MessageKind.ABSTAIN,
+    ):
         outsider.publish(keys.message(mission, 0, phase, DroneId(1)), garbage)
     daemons[0].turn()
     outsider.up = False
@@ -378,7 +383,7 @@ def test_peers_decides_in_the_drain_that_completes_our_reveals_are_not_decoded_n
     # And the rest of step 0's Decides no longer wake its loop.
     bus = late.bus
     assert isinstance(bus, FakeBus)
-    assert bus.quieted == (keys.phase_prefix(late.mission, 0, Phase.DECIDE),)
+    assert bus.quieted == (keys.phase_prefix(late.mission, 0, MessageKind.DECIDE),)
     assert set(fly(daemons, network.clock).values()) == {ExitStatus(0, "finished")}
 
 
