@@ -7,7 +7,7 @@ Prints one JSON document. Run: `.venv/bin/python benchmarks/campaign.py`.
 - monte_carlo: 10^6 missions of K = 10 at n = 50, (λ1, λ2) = (1, 5). Target: under 2 s.
 - per_trial_loop: the same missions flown one at a time in plain Python (scalar numpy draws),
   on fewer missions, as missions per second; the speed-up is the ratio of the two rates.
-- simulator: full-protocol missions (`launcher.campaign_sim`) at n = 21 with K = 10 attacked
+- simulator: full-protocol missions (`launcher.study.campaign_sim`) at n = 21 with K = 10 attacked
   waypoints (11 protocol steps), as missions per second: a handful of (1, 1) campaign draws
   that leave some drone alive, with the zombies staying and lying, and a few missions with no
   attack (every step flown by all 21 drones). Planning is timed apart (once per n in a study).
@@ -25,9 +25,10 @@ from functools import partial
 
 import numpy as np
 
-from launcher.campaign import Attack, Criterion, Quorum, success_curve
-from launcher.campaign_mc import simulate_missions
-from launcher.campaign_sim import (
+from launcher.planning.plan import PlannedMission
+from launcher.study.campaign import Attack, Criterion, Quorum, success_curve
+from launcher.study.campaign_mc import simulate_missions
+from launcher.study.campaign_sim import (
     NO_SURVIVORS,
     CampaignDraw,
     SimSettings,
@@ -36,7 +37,6 @@ from launcher.campaign_sim import (
     fly_trial,
     plan_for,
 )
-from launcher.plan import PlannedMission
 
 FIG9 = (Attack(1, 1), Attack(1, 5), Attack(2, 5), Attack(2, 10))
 MC_ATTACK, MC_DRONES, MC_WAYPOINTS = Attack(1, 5), 50, 10

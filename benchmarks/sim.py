@@ -3,9 +3,9 @@
     python benchmarks/sim.py [--quick] [--missions 30] [--workers 2] [--loss-sweep]
 
 Sections of the document:
-- throughput: mission steps per second of the in-process simulator (`launcher.sim`) for
-  n = 21, d = 3, no liars: every drone a real protocol core, every message signed and
-  verified (Ed25519), on the seeded virtual-clock bus.
+- throughput: mission steps per second of the in-process simulator
+  (`launcher.simulation.simulator`) for n = 21, d = 3, no liars: every drone a real protocol
+  core, every message signed and verified (Ed25519), on the seeded virtual-clock bus.
 - targets: the wall time of a 10-step mission of 21 drones (d = 3) against 2 s.
 - adversary: for n = 21, d ∈ {2, 3}, strategy ∈ {collude, tangent}, commit-reveal on and
   off, and f ∈ {budget, budget + 1, the paper's bound ⌊(n − d − 1)/2⌋, the majority
@@ -44,10 +44,10 @@ from typing import Any
 from unittest import mock
 
 import swarmd.core.node as node_module
-from launcher.plan import PlannedMission, PlanRequest, plan_mission
-from launcher.provenance import code_state, machine
-from launcher.sim import SimConfig, simulate
-from launcher.sim_cli import sim_summary
+from launcher.cli.sim import sim_summary
+from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
+from launcher.results.provenance import code_state, machine
+from launcher.simulation.simulator import SimConfig, simulate
 from swarmd.core.geometry import solve
 from swarmd.mission import StepPublic
 

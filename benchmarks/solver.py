@@ -36,8 +36,8 @@ import numpy as np
 from skimage.measure import CircleModel, ransac
 
 from adversary.attacks import aim_collusion
-from launcher.plan import PlannedMission, PlanRequest, plan_mission, write_mission
-from launcher.provenance import code_state, machine
+from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission, write_mission
+from launcher.results.provenance import code_state, machine
 from swarmd.core.geometry import DEFAULT_CONFIDENCE, FloatArray, Solution, solve
 from swarmd.core.search_kernels import COMPILED, KERNELS, Kernels, NumpyKernels
 

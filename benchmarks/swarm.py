@@ -47,8 +47,8 @@ from typing import Any
 import zenoh
 
 from launcher import cli
-from launcher.local import DRONE_NICE, Supervisor, endpoint, free_ports
-from launcher.provenance import code_state, machine
+from launcher.results.provenance import code_state, machine
+from launcher.runner.local import DRONE_NICE, Supervisor, endpoint, free_ports
 from swarmd import codec
 from swarmd.codec import Decoder
 from swarmd.core.messages import DroneId, Header, MessageKind, Reveal

@@ -29,7 +29,7 @@ import pytest
 
 from adversary import cli as adversary_cli
 from launcher import cli
-from launcher.local import DRONE_NICE
+from launcher.runner.local import DRONE_NICE
 from tests.integration.conftest import wait_until
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
@@ -228,7 +228,7 @@ def test_kill_9_of_a_drone_mid_step(mission_2d: Path, tmp_path: Path, runs: Runs
     run = runs.start(mission)
     wait_until(run.started, START_S, "every drone to start")
     # The router keeps the launcher's priority, and the drones it serves are below
-    # it (launcher.local.DRONE_NICE), so that it is not starved behind them.
+    # it (launcher.runner.local.DRONE_NICE), so that it is not starved behind them.
     router = niceness(run.pid_of("router"))
     assert router == niceness(run.popen.pid)
     drones = {niceness(run.pid_of(f"drone-{d}")) for d in run.honest()}

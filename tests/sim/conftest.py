@@ -3,7 +3,7 @@
 Planning certifies every step's geometry, which costs far more than a short flight,
 so plans are cached per (n, d, σ, seed); the plain-broadcast variant of a plan is the
 same mission with `commit_reveal` off, re-signed by its authority. `fly` runs the
-in-process simulator (`launcher.sim`: the real protocol core, real signatures, the
+in-process simulator (`launcher.simulation.simulator`: the real protocol core, real signatures, the
 seeded lossy bus) and wraps the outcome with the questions the tests ask of it.
 
 The control tests weaken the protocol without editing it: `uncertified` republishes a
@@ -31,9 +31,9 @@ from hypothesis import strategies as st
 
 import swarmd.core.node as node_module
 from adversary.behaviours import LieView, Output, Send, Tangent
-from launcher.plan import PlannedMission, PlanRequest, plan_mission
-from launcher.sim import SimConfig, SimOutcome, Simulation
-from launcher.sim_cli import sim_summary
+from launcher.cli.sim import sim_summary
+from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
+from launcher.simulation.simulator import SimConfig, SimOutcome, Simulation
 from swarmd.core.geometry import SolveResult, solve
 from swarmd.core.messages import Decide, DroneId, Message
 from swarmd.mission import Manifest, StepPublic

@@ -29,7 +29,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from adversary import behaviours
-from launcher.sim import SimConfig
+from launcher.simulation.simulator import SimConfig
 from tests.sim.conftest import (
     STRATEGIES,
     Flight,

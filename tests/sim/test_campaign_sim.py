@@ -1,7 +1,7 @@
-"""The Fig. 9 campaign through the full-protocol simulator (`launcher.campaign_sim`).
+"""The Fig. 9 campaign through the full-protocol simulator (`launcher.study.campaign_sim`).
 
 Small missions (n = 7, K = 2 attacked waypoints, so 3 steps) keep every flight well under a
-second. The model pieces are checked against `launcher.campaign` and against draws.
+second. The model pieces are checked against `launcher.study.campaign` and against draws.
 """
 
 from __future__ import annotations
@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from launcher import cli
-from launcher.campaign import Attack, Criterion, Quorum, success_curve
-from launcher.campaign_sim import (
+from launcher.cli import swarm as cli
+from launcher.planning.plan import PlannedMission
+from launcher.study.campaign import Attack, Criterion, Quorum, success_curve
+from launcher.study.campaign_sim import (
     NO_SURVIVORS,
     CampaignDraw,
     SimSettings,
@@ -30,7 +31,6 @@ from launcher.campaign_sim import (
     sim_config,
     simulate_point,
 )
-from launcher.plan import PlannedMission
 from swarmd.core.messages import DroneId
 
 Main = Callable[[Sequence[str] | None], int]

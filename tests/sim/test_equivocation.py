@@ -28,8 +28,8 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from launcher.plan import PlannedMission
-from launcher.sim import SimConfig
+from launcher.planning.plan import PlannedMission
+from launcher.simulation.simulator import SimConfig
 from swarmd import codec
 from swarmd.core.messages import DroneId, Evidence, Message, MessageKind, kind_of
 from swarmd.errors import PeerMisbehaved

@@ -21,8 +21,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from launcher.plan import PlannedMission
-from launcher.sim import SimConfig
+from launcher.planning.plan import PlannedMission
+from launcher.simulation.simulator import SimConfig
 from swarmd.mission import Manifest
 from tests.sim.conftest import STRATEGIES, Flight, fly, mission, scenarios
 

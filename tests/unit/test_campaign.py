@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from launcher import cli
-from launcher.campaign import (
+from launcher.cli import swarm as cli
+from launcher.study.campaign import (
     Attack,
     Criterion,
     FloatArray,
@@ -24,7 +24,7 @@ from launcher.campaign import (
     success_curve,
     zombie_pmf,
 )
-from launcher.campaign_mc import WaypointSampler, simulate_missions, wilson_interval
+from launcher.study.campaign_mc import WaypointSampler, simulate_missions, wilson_interval
 from swarmd.errors import ConfigError
 
 FIG9 = [Attack(1, 1), Attack(1, 5), Attack(2, 5), Attack(2, 10)]

@@ -18,8 +18,8 @@ import msgpack
 import numpy as np
 import pytest
 
-from launcher.logs import read_log as fold_log
-from launcher.plan import PlannedMission, PlanRequest, plan_mission
+from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
+from launcher.results.logs import read_log as fold_log
 from swarmd.codec import encode, frame
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId, Evidence, Header, Message, MessageKind, Reveal, Withdraw

@@ -1,4 +1,4 @@
-"""Drone logs -> DroneRecord (launcher.logs) and the mission plot (launcher.plot).
+"""Drone logs -> DroneRecord (launcher.results.logs) and the mission plot (launcher.results.plot).
 
 Logs are written with the daemon's own `swarmd.replay.EventLog`, so these tests
 hold the reader to the writer's real format. No sockets, no sleeps.
@@ -14,11 +14,11 @@ from typing import Any
 import pytest
 from rich.console import Console
 
-from launcher import plot
-from launcher.logs import DroneLog, LogTail, read_log
-from launcher.plan import PlanRequest, plan_mission
-from launcher.report import print_table, summarize
-from launcher.sim import SimConfig, simulate
+from launcher.planning.plan import PlanRequest, plan_mission
+from launcher.results import plot
+from launcher.results.logs import DroneLog, LogTail, read_log
+from launcher.results.report import print_table, summarize
+from launcher.simulation.simulator import SimConfig, simulate
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
 from swarmd.mission import Manifest, Truth

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from launcher.certificate import max_fault_budget
 from launcher.cli import main
-from launcher.plan import PlanRequest, plan_mission, spread_units, write_mission
+from launcher.planning.certificate import max_fault_budget
+from launcher.planning.plan import PlanRequest, plan_mission, spread_units, write_mission
 from swarmd.errors import MissionError, PlanningError
 from swarmd.mission import load_clue, load_manifest, load_truth
 

@@ -6,7 +6,7 @@ fault budget and threshold the planner certified, the solver must never output a
 waypoint further than the error bound from the truth, and (liveness) must decide.
 
 The certificate assumes each honest report lies within 2σ of its true point
-(launcher.certificate.noise_band_m); the noise here is Gaussian clipped to that.
+(launcher.planning.certificate.noise_band_m); the noise here is Gaussian clipped to that.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from adversary.attacks import aim_collusion
-from launcher.plan import PlannedMission, PlanRequest, plan_mission
+from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
 from swarmd.core.geometry import Solution, solve
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from launcher.plan import PlanRequest, plan_mission, write_mission
+from launcher.planning.plan import PlanRequest, plan_mission, write_mission
 from swarmd.cli import main
 from swarmd.daemon import SystemRandomness
 

@@ -11,7 +11,7 @@ import pytest
 
 from adversary.behaviours import BEHAVIOURS, Coalition
 from adversary.zombie import ZombieHook
-from launcher.plan import PlanRequest, plan_mission
+from launcher.planning.plan import PlanRequest, plan_mission
 from swarmd.core.messages import Commit, DroneId, Reveal, commitment_digest
 from swarmd.core.node import Node
 from swarmd.core.params import ProtocolParams

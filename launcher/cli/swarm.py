@@ -21,12 +21,12 @@ EXIT_USAGE = 2
 
 # name -> (module, one-line help). A module is imported only when its command runs.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("launcher.demo_cli", "plan and fly a small demo mission with two colluding zombies"),
-    "plan": ("launcher.plan_cli", "plan a mission: manifest, secret clues, truth"),
-    "run": ("launcher.run_cli", "fly a planned mission as real processes over Zenoh"),
-    "sim": ("launcher.sim_cli", "fly a planned mission in the in-process simulator"),
-    "experiment": ("launcher.experiment_cli", "run a study (e.g. the paper's Fig. 9 campaign)"),
-    "router": ("launcher.router_cli", "run a Zenoh router (no zenohd needed) until SIGINT/SIGTERM"),
+    "demo": ("launcher.cli.demo", "plan and fly a small demo mission with two colluding zombies"),
+    "plan": ("launcher.cli.plan", "plan a mission: manifest, secret clues, truth"),
+    "run": ("launcher.cli.run", "fly a planned mission as real processes over Zenoh"),
+    "sim": ("launcher.cli.sim", "fly a planned mission in the in-process simulator"),
+    "experiment": ("launcher.cli.experiment", "run a study (e.g. the paper's Fig. 9 campaign)"),
+    "router": ("launcher.cli.router", "run a Zenoh router (no zenohd needed) until SIGINT/SIGTERM"),
 }
 
 
@@ -62,7 +62,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"swarm {args.command}: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     return code
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -15,7 +15,9 @@ import io
 from collections.abc import Callable
 from pathlib import Path
 
-from launcher import plan_cli, run_cli, sim_cli
+from launcher.cli import plan as plan_cli
+from launcher.cli import run as run_cli
+from launcher.cli import sim as sim_cli
 
 DEMO = {"drones": 9, "dim": 3, "waypoints": 5, "zombies": 2, "strategy": "collude"}
 DEMO_TIME_SCALE = 10.0  # 5 steps of about 60 mission s each: under 40 s wall here

@@ -22,7 +22,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from launcher.campaign import Attack, Criterion, FloatArray, IntArray
+from launcher.study.campaign import Attack, Criterion, FloatArray, IntArray
 from swarmd.config import write_json_atomic
 
 CSV_COLUMNS = (

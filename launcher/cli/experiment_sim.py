@@ -1,6 +1,6 @@
 """`swarm experiment campaign --simulate`: flags, the study loop, series and the summary table.
 
-The engine is `launcher.campaign_sim`; this module turns its per-point results into the
+The engine is `launcher.study.campaign_sim`; this module turns its per-point results into the
 `Series` the report draws, and into the JSON the run stores. Every simulated (attack, variant)
 gives three series: "simulator" (points with Wilson intervals), "exact-plan" (the exact model
 with the planned missions' m*, the apples-to-apples comparison) and, for protocol-stay,
@@ -19,10 +19,10 @@ import numpy as np
 from rich.table import Table
 
 from adversary.behaviours import BEHAVIOURS
-from launcher.campaign import Attack
-from launcher.campaign_mc import wilson_interval
-from launcher.campaign_report import Series
-from launcher.campaign_sim import (
+from launcher.study.campaign import Attack
+from launcher.study.campaign_mc import wilson_interval
+from launcher.study.campaign_report import Series
+from launcher.study.campaign_sim import (
     DEFAULT_RADIUS_M,
     PointResult,
     SimSettings,

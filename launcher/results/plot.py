@@ -23,8 +23,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from launcher.logs import DroneLog
-from launcher.sim import SimOutcome
+from launcher.results.logs import DroneLog
+from launcher.simulation.simulator import SimOutcome
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
 from swarmd.mission import Manifest, Truth
@@ -89,7 +89,7 @@ def build(
 
 
 def from_sim(outcome: SimOutcome, title: str = "") -> MissionPlot:
-    """The plot of a `launcher.sim` run."""
+    """The plot of a `launcher.simulation.simulator` run."""
     honest = {
         d: log
         for d, log in outcome.logs.items()

@@ -2,7 +2,7 @@
 
 Every line is one object with "t_wall", "t_mission", "drone" and "event". A
 `DroneLog` folds those lines into what the launcher needs: the drone's decisions,
-exclusions, abort or finish (as `launcher.report.DroneRecord` wants them), its pid
+exclusions, abort or finish (as `launcher.results.report.DroneRecord` wants them), its pid
 and exit, and its latest phase for live progress.
 
 `LogTail` reads a file that is still being written: it keeps its offset and only
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from launcher.report import DroneRecord
+from launcher.results.report import DroneRecord
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
 
@@ -91,7 +91,7 @@ class DroneLog:
         return self.exit_code is not None
 
     def record(self, *, liar: bool, lost: bool = False) -> DroneRecord:
-        """This drone as `launcher.report.summarize` takes it."""
+        """This drone as `launcher.results.report.summarize` takes it."""
         if self.drone is None:
             raise ValueError("log names no drone")
         return DroneRecord(

@@ -8,7 +8,7 @@ as gone) it compares their decisions with `truth.json`. It writes, under DIR/res
   summary.json     the `swarm sim` shape, plus every process's pid and exit code
   processes.json   pids and command lines, written as soon as everything is started
   logs/            drone-<i>.jsonl (event logs), drone-<i>.out and router.out (stdout/stderr)
-  mission.png      the plot (`launcher.plot`)
+  mission.png      the plot (`launcher.results.plot`)
 
 Exit: 0 success, 1 failed or aborted mission, 2 bad input, 128 + N after signal N.
 Whatever happens, every process it started is stopped and reaped before it returns.
@@ -35,11 +35,11 @@ from rich.console import Console
 
 from adversary.behaviours import BEHAVIOURS
 from adversary.emitter import load_emitters
-from launcher import plot
-from launcher.local import Child, Interrupted, Supervisor, Swarm, SwarmSpec
-from launcher.logs import DroneLog, LogTail
-from launcher.report import print_table, summarize
-from launcher.run_view import ProgressView
+from launcher.results import plot
+from launcher.results.logs import DroneLog, LogTail
+from launcher.results.report import print_table, summarize
+from launcher.runner.local import Child, Interrupted, Supervisor, Swarm, SwarmSpec
+from launcher.runner.view import ProgressView
 from swarmd.config import to_mapping, write_json_atomic
 from swarmd.core.messages import DroneId
 from swarmd.errors import ConfigError
@@ -214,7 +214,7 @@ def _finish(
 
 
 def run_summary(manifest: Manifest, truth: Truth, watch: Watch, wall_s: float) -> dict[str, Any]:
-    """summary.json: `launcher.report.summarize` plus the processes and timings."""
+    """summary.json: `launcher.results.report.summarize` plus the processes and timings."""
     assert watch.swarm is not None
     records, rejections = [], Counter[str]()
     lost_ids: list[int] = []

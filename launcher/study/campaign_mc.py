@@ -1,4 +1,4 @@
-"""Monte-Carlo estimate of the campaign's success rates (see `launcher.campaign`).
+"""Monte-Carlo estimate of the campaign's success rates (see `launcher.study.campaign`).
 
 Every mission is flown literally: at each waypoint draw (Z, C), cap the zombies at the honest
 drones and the captives at those left, keep the zombies' running total, and test the quorum at
@@ -8,7 +8,7 @@ the margin h - z, "last step decides"), so agreement between the two checks them
 All trials of a chunk advance together, one waypoint at a time. One waypoint's (Z, C) pair
 comes from a single 64-bit draw by inverse CDF over a table of (z, c) cells with a guide table
 (Chen and Asau's indexed search), several times faster than numpy's Poisson sampler on arrays
-of means; the table is exact up to the 1e-15 tails of `launcher.campaign`.
+of means; the table is exact up to the 1e-15 tails of `launcher.study.campaign`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from statistics import NormalDist
 import numpy as np
 import numpy.typing as npt
 
-from launcher.campaign import (
+from launcher.study.campaign import (
     Attack,
     BoolArray,
     Criterion,

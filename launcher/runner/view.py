@@ -22,8 +22,8 @@ from rich.progress import (
     TimeElapsedColumn,
 )
 
-from launcher.local import SwarmSpec
-from launcher.logs import DroneLog
+from launcher.results.logs import DroneLog
+from launcher.runner.local import SwarmSpec
 from swarmd.core.messages import DroneId
 from swarmd.mission import Manifest
 

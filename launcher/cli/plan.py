@@ -8,7 +8,7 @@ import math
 import time
 from pathlib import Path
 
-from launcher.plan import PlanRequest, plan_mission, write_mission
+from launcher.planning.plan import PlanRequest, plan_mission, write_mission
 from swarmd.config import comma_floats
 from swarmd.errors import ConfigError
 from swarmd.geodesy import geodetic_to_enu

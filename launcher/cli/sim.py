@@ -12,9 +12,9 @@ from typing import Any
 from rich.console import Console
 
 from adversary.behaviours import BEHAVIOURS
-from launcher import plot
-from launcher.report import DroneRecord, print_table, summarize
-from launcher.sim import SimConfig, SimOutcome, simulate
+from launcher.results import plot
+from launcher.results.report import DroneRecord, print_table, summarize
+from launcher.simulation.simulator import SimConfig, SimOutcome, simulate
 from swarmd.config import write_json_atomic
 from swarmd.errors import ConfigError
 from swarmd.mission import Clue, Manifest, Truth, load_clue, load_manifest, load_truth

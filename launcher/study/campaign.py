@@ -32,7 +32,7 @@ at or above c"; x never rises, so passing the test at the last step means passin
 step. The transition matrix is lower-triangular Toeplitz plus an absorbing column, so it is
 applied as a convolution, backwards from the final test, giving every starting n at once.
 
-The Monte Carlo (`launcher.campaign_mc`) follows the dynamics literally (capped draws of h and
+The Monte Carlo (`launcher.study.campaign_mc`) follows the dynamics literally (capped draws of h and
 z, the quorum tested at every step), so it checks those reductions independently.
 """
 

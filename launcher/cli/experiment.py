@@ -8,9 +8,9 @@ Each study is a sub-command with its own flags; `campaign` is the paper's §V ex
 
 The campaign writes campaign.png, campaign.csv and campaign.json into --out. Every point has an
 exact value (Markov chain) and a Monte-Carlo estimate with a Wilson interval; see
-`launcher.campaign` for the model and docs/paper-reproduction.md for its assumptions. With
+`launcher.study.campaign` for the model and docs/paper-reproduction.md for its assumptions. With
 `--simulate` the protocol criteria are also flown through the full-protocol simulator
-(`launcher.campaign_sim`) at the `--sim-drones` sizes, beside the model evaluated with the
+(`launcher.study.campaign_sim`) at the `--sim-drones` sizes, beside the model evaluated with the
 planned missions' m*.
 """
 
@@ -29,7 +29,15 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from launcher.campaign import (
+from launcher.cli.experiment_sim import (
+    SimulatorRequest,
+    add_simulator_flags,
+    parse_simulator,
+    simulator_parameters,
+    simulator_study,
+    simulator_table,
+)
+from launcher.study.campaign import (
     MAX_DRONES,
     MAX_WAYPOINTS,
     Attack,
@@ -38,17 +46,9 @@ from launcher.campaign import (
     Quorum,
     success_curve,
 )
-from launcher.campaign_mc import simulate_missions, wilson_interval
-from launcher.campaign_report import Series, plot_campaign, write_csv, write_json
-from launcher.campaign_sim import Variant
-from launcher.campaign_sim_cli import (
-    SimulatorRequest,
-    add_simulator_flags,
-    parse_simulator,
-    simulator_parameters,
-    simulator_study,
-    simulator_table,
-)
+from launcher.study.campaign_mc import simulate_missions, wilson_interval
+from launcher.study.campaign_report import Series, plot_campaign, write_csv, write_json
+from launcher.study.campaign_sim import Variant
 from swarmd.errors import ConfigError
 
 MAX_TRIALS = 10**9

@@ -5,7 +5,7 @@ radius r_s and centre c_s = Q_s - r_s·v_s, and a well-spread layout of unit vec
 u_{i,s} (randomly rotated, ids permuted). Drone i's clue is the offset
 δ_{i,s} = c_s + r_s·u_{i,s} - Q_{s-1} (with Q_{-1} the launch point A).
 
-Each step is certified (`launcher.certificate`): m*_s is the largest catch of a far
+Each step is certified (`launcher.planning.certificate`): m*_s is the largest catch of a far
 fake sphere. The fault budget f must satisfy n > 2f + m* + slack at every step. A
 requested f that fails at the smallest radii makes the planner scale the radii up, to
 `radius_max_m`; if it still fails, planning stops with a message saying what works.
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from launcher.certificate import certify_step, max_fault_budget
+from launcher.planning.certificate import certify_step, max_fault_budget
 from swarmd.config import to_mapping, write_json_atomic
 from swarmd.core.geometry import FloatArray
 from swarmd.crypto import Signer

@@ -1,4 +1,4 @@
-"""The Fig. 9 campaign flown through the full-protocol simulator (`launcher.sim`).
+"""The Fig. 9 campaign flown through the full-protocol simulator (`launcher.simulation.simulator`).
 
 Theory of operation
 -------------------
@@ -36,7 +36,10 @@ from typing import Any
 
 import numpy as np
 
-from launcher.campaign import (
+from launcher.cli.sim import sim_summary
+from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
+from launcher.simulation.simulator import DroneLog, SimConfig, simulate
+from launcher.study.campaign import (
     TAIL_MASS,
     Attack,
     Criterion,
@@ -46,9 +49,6 @@ from launcher.campaign import (
     step_loss_pmf,
     zombie_pmf,
 )
-from launcher.plan import PlannedMission, PlanRequest, plan_mission
-from launcher.sim import DroneLog, SimConfig, simulate
-from launcher.sim_cli import sim_summary
 from swarmd.core.messages import DroneId
 
 DEFAULT_RADIUS_M = 1000.0  # the planner's largest default radius: the smallest m* it certifies
@@ -260,7 +260,7 @@ def planned_model_success(
 ) -> float:
     """Exact P(success) for n = `drones` with the quorum m*_s + 1 + slack of every step.
 
-    The clamped-walk chain of `launcher.campaign`, run forwards so the threshold may change
+    The clamped-walk chain of `launcher.study.campaign`, run forwards so the threshold may change
     from step to step: x_0 = n (step 0 is not attacked), x_s = x_{s-1} - X_s, and mass below
     step s's threshold is dropped as failed. With one m* for all steps this is `success_curve`.
     """

@@ -1,0 +1,5 @@
+"""The `swarm` command line: `swarm.main` and one module per sub-command."""
+
+from launcher.cli.swarm import main
+
+__all__ = ["main"]

@@ -1,0 +1,1 @@
+"""Mission planning: the planner (`plan`) and the per-step fault certificate (`certificate`)."""

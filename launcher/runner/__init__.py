@@ -1,0 +1,1 @@
+"""Swarms as real processes: the local supervisor (`local`) and the live view (`view`)."""
