@@ -28,9 +28,9 @@ import swarmd.without_openssl  # noqa: F401 - before anything imports hashlib
 from swarmd.core.messages import DroneId
 from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig
 from swarmd.errors import ConfigError, SwarmError
+from swarmd.eventlog import EventLog
 from swarmd.hooks import OutgoingHook
 from swarmd.mission import Clue, Manifest, load_clue, load_manifest
-from swarmd.replay import EventLog
 from swarmd.transport import keys
 from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, ZenohBus, zenoh_config
 from swarmd.vehicle import kinematic as _kinematic  # noqa: F401 - registers 'kinematic'

@@ -43,12 +43,11 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import msgpack
 import numpy as np
 
-from swarmd import codec
+from swarmd import codec, eventlog
 from swarmd.core import events as ev
 from swarmd.core.geometry import IntArray
 from swarmd.core.messages import DroneId, Evidence, Message, MessageKind, Reveal, kind_of
@@ -56,9 +55,9 @@ from swarmd.core.node import Node, Phase
 from swarmd.core.randomness import Randomness
 from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.errors import PeerMisbehaved
+from swarmd.eventlog import EventLog
 from swarmd.hooks import HookOutput, OutgoingHook, Post, WakeAfter
 from swarmd.mission import Clue, Manifest, protocol_params
-from swarmd.replay import EventLog
 from swarmd.transport import keys
 from swarmd.transport.base import Bus
 from swarmd.vehicle import rf
@@ -250,17 +249,15 @@ class Daemon:
     def _start(self, wall: float, waited_s: float) -> None:
         self.t0 = wall
         alive = self.bus.alive()
-        self.log.write(
-            "start",
-            0.0,
+        start = eventlog.Start(
             mission_id=self.mission,
-            drone=int(self.me),
             pid=os.getpid(),
             time_scale=self.config.time_scale,
-            roster=sorted(int(d) for d in self.roster),
-            alive=sorted(int(d) for d in alive),
+            roster=tuple(sorted(self.roster)),
+            alive=tuple(sorted(alive)),
             waited_s=round(waited_s, 3),
         )
+        self.log.write(start, 0.0)
         self._apply(self.node.start(0.0), 0.0)
         self._check_membership(0.0)
         early, self._early = self._early, []
@@ -275,14 +272,13 @@ class Daemon:
             self._linger_until = wall + self.config.linger_s
 
     def _log_exit(self, status: ExitStatus) -> None:
-        self.log.write(
-            "exit",
-            self.mission_time(self.clock()),
+        record = eventlog.Exit(
             code=status.code,
             reason=status.reason,
             rejections=dict(sorted(self.rejections.items())),
             queue_overflow=int(getattr(self.bus, "overflow", 0)),
         )
+        self.log.write(record, self.mission_time(self.clock()))
 
     # ---- input --------------------------------------------------------------------------------
 
@@ -290,7 +286,7 @@ class Daemon:
         alive = self.bus.alive()
         if alive != self._alive:
             self._alive = alive
-            self.log.write("membership", now, alive=sorted(int(d) for d in alive))
+            self.log.write(eventlog.Membership(alive=tuple(sorted(alive))), now)
             self._feed(ev.Membership(now, alive))
 
     def _receive_all(
@@ -414,45 +410,21 @@ class Daemon:
             elif isinstance(action, ev.FlyTo):
                 self._quiet_left_decides(action.step)
                 self.vehicle.goto(action.target_enu_m)
-                self.log.write("fly", now, step=action.step, target_enu_m=list(action.target_enu_m))
+                self.log.write(eventlog.Fly(action.step, action.target_enu_m), now)
             else:
                 self._log_action(action, now)
         self._log_phase(now)
 
     def _log_action(self, action: ev.Action, now: float) -> None:
-        if isinstance(action, ev.Decided):
-            self.log.write("decided", now, **_decided_fields(action))
-        elif isinstance(action, ev.Abstained):
-            self.log.write(
-                "abstained",
-                now,
-                step=action.step,
-                attempt=action.attempt,
-                reason=action.reason,
-                reports=_reports(action.reports),
-                threshold=action.threshold,
-            )
-        elif isinstance(action, ev.Withdrew):
-            fields = {"step": action.step, "attempt": action.attempt, "reason": action.reason}
-            self.log.write("withdrew", now, **fields)
-        elif isinstance(action, ev.Excluded):
-            # "drone" stays the logger's id, as on every line; the peer is "excluded".
-            fields = {
-                "step": self.node.step,
-                "excluded": int(action.drone),
-                "reason": action.reason,
-            }
-            self.log.write("excluded", now, **fields)
-        elif isinstance(action, ev.Aborted):
-            self.log.write("aborted", now, step=action.step, reason=action.reason)
-        elif isinstance(action, ev.Finished):
-            self.log.write("finished", now, waypoint_enu_m=list(action.waypoint_enu_m))
+        record = _record_of(action, self.node.step)
+        if record is not None:
+            self.log.write(record, now)
 
     def _log_phase(self, now: float) -> None:
         shown = (self.node.step, self.node.attempt, self.node.phase.value)
         if shown != self._shown:
             self._shown = shown
-            self.log.write("phase", now, step=shown[0], attempt=shown[1], phase=shown[2])
+            self.log.write(eventlog.PhaseChanged(*shown), now)
 
     def _publish(self, message: Message, now: float) -> None:
         if isinstance(message, Evidence) and not self._quotes_hold(message, now):
@@ -486,9 +458,7 @@ class Daemon:
             try:
                 self.decoder.decode(quoted)
             except PeerMisbehaved as err:
-                self.log.write(
-                    "evidence_withheld", now, accused=int(evidence.accused), reason=err.reason
-                )
+                self.log.write(eventlog.EvidenceWithheld(evidence.accused, err.reason), now)
                 return False
         return True
 
@@ -501,7 +471,7 @@ class Daemon:
         self.bus.publish(key, codec.frame(codec.encode(post.payload, self.signer), self.macs))
         if isinstance(post.payload, Reveal):
             now = self.mission_time(self.clock())
-            self.log.write("revealed", now, step=h.step, attempt=h.attempt)
+            self.log.write(eventlog.Revealed(h.step, h.attempt), now)
 
     def _key_of(self, frame: bytes) -> str:
         try:
@@ -525,21 +495,33 @@ class Daemon:
         self.bus.publish(keys.telemetry(self.mission, self.me), msgpack.packb(report))
 
 
-def _reports(reports: ev.Reports) -> list[list[Any]]:
-    return [[int(d), list(pos)] for d, pos in reports]
-
-
-def _decided_fields(action: ev.Decided) -> dict[str, Any]:
-    return {
-        "step": action.step,
-        "attempt": action.attempt,
-        "waypoint_enu_m": list(action.waypoint_enu_m),
-        "inliers": [int(d) for d in action.inliers],
-        "outliers": [int(d) for d in action.outliers],
-        "adopted": action.adopted,
-        "reports": _reports(action.reports),
-        "threshold": action.threshold,
-    }
+def _record_of(action: ev.Action, step: int) -> eventlog.Record | None:
+    """The log record of a core action that is only logged (None: not one); `step`
+    is the core's, for an exclusion, which does not name one."""
+    a = action
+    if isinstance(a, ev.Decided):
+        return eventlog.Decided(
+            a.step,
+            a.attempt,
+            a.waypoint_enu_m,
+            a.inliers,
+            a.outliers,
+            a.adopted,
+            a.reports,
+            a.threshold,
+        )
+    if isinstance(a, ev.Abstained):
+        return eventlog.Abstained(a.step, a.attempt, a.reason, a.reports, a.threshold)
+    if isinstance(a, ev.Withdrew):
+        return eventlog.Withdrew(a.step, a.attempt, a.reason)
+    if isinstance(a, ev.Excluded):
+        # The envelope's "drone" stays the logger, as on every line; the peer is "excluded".
+        return eventlog.Excluded(step, a.drone, a.reason)
+    if isinstance(a, ev.Aborted):
+        return eventlog.Aborted(a.step, a.reason)
+    if isinstance(a, ev.Finished):
+        return eventlog.Finished(a.waypoint_enu_m)
+    return None
 
 
 __all__ = [

@@ -18,8 +18,9 @@ from pathlib import Path
 import pytest
 
 from swarmd.core.messages import DroneId, MessageKind
+from swarmd.eventlog import Decided, Exit, entries_of, read_log
 from swarmd.mission import load_manifest
-from swarmd.replay import read_log, replay
+from swarmd.replay import replay
 from swarmd.transport import keys
 from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
 from tests.integration.conftest import (
@@ -136,8 +137,8 @@ def test_a_signalled_drone_closes_its_session_and_exits_promptly(
     gone_s = wait_until(lambda: 3 not in watcher.alive(), EXIT_BOUND_S, "token gone")
     print(f"\n{signo.name}: exit {exit_s:.3f} s, token gone {gone_s:.3f} s after exit")
     assert code == 128 + signo, procs.output("drone-3")
-    [exit_line] = [r for r in read_log(procs.workdir / "drone-3.jsonl") if r["event"] == "exit"]
-    assert exit_line["reason"] == f"signal {signo.name}"
+    [exit_record] = entries_of(read_log(procs.workdir / "drone-3.jsonl"), Exit)
+    assert exit_record.reason == f"signal {signo.name}"
     assert gone_s < 1.0  # closed, not left to a lease: the token went with the session
 
 
@@ -224,10 +225,10 @@ def test_five_swarmd_processes_fly_a_mission_through_one_router(
     truth = json.loads((mission / "truth.json").read_text())["waypoints_enu_m"]
     for i in range(5):
         log = procs.workdir / f"drone-{i}.jsonl"
-        decided = [r for r in read_log(log) if r["event"] == "decided"]
-        assert sorted(r["step"] for r in decided) == [0, 1]
+        decided = entries_of(read_log(log), Decided)
+        assert sorted(r.step for r in decided) == [0, 1]
         for r in decided:
-            assert math.dist(r["waypoint_enu_m"], truth[r["step"]]) < manifest.error_bound_m
+            assert math.dist(r.waypoint_enu_m, truth[r.step]) < manifest.error_bound_m
         assert replay(log, manifest) == []
     print(f"\n5-process mission (K=2, time scale 20): {wall_s:.2f} s wall")
 
@@ -264,7 +265,5 @@ def test_a_router_restart_mid_mission_loses_nothing(procs: Processes, mission: P
         except subprocess.TimeoutExpired:
             pytest.fail(f"drone {i} still running 300 s after the router restart")
     for i in range(5):
-        decided = [
-            r for r in read_log(procs.workdir / f"drone-{i}.jsonl") if r["event"] == "decided"
-        ]
-        assert sorted(r["step"] for r in decided) == [0, 1]
+        decided = entries_of(read_log(procs.workdir / f"drone-{i}.jsonl"), Decided)
+        assert sorted(r.step for r in decided) == [0, 1]

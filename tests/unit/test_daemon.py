@@ -27,8 +27,9 @@ from swarmd.core.node import Node
 from swarmd.core.node import Phase as NodePhase
 from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig, ExitStatus
+from swarmd.eventlog import EventLog, read_log, to_json
 from swarmd.hooks import HookOutput, Post
-from swarmd.replay import EventLog, read_log, replay
+from swarmd.replay import replay
 from swarmd.transport import keys
 from swarmd.vehicle import rf
 from swarmd.vehicle.base import VehicleSpec, spec_for
@@ -148,7 +149,9 @@ def fly(daemons: list[Daemon], clock: FakeClock) -> dict[int, ExitStatus]:
 
 
 def events(log_dir: Path, drone: int, name: str) -> list[dict[str, Any]]:
-    return [r for r in read_log(log_dir / f"drone-{drone}.jsonl") if r["event"] == name]
+    # Through the strict reader, so that every log these tests write must fit the schema.
+    entries = read_log(log_dir / f"drone-{drone}.jsonl")
+    return [to_json(e) for e in entries if e.record.kind == name]
 
 
 @pytest.fixture

@@ -1,6 +1,6 @@
 """Drone logs -> DroneRecord (launcher.results.logs) and the mission plot (launcher.results.plot).
 
-Logs are written with the daemon's own `swarmd.replay.EventLog`, so these tests
+Logs are written with the daemon's own `swarmd.eventlog.EventLog`, so these tests
 hold the reader to the writer's real format. No sockets, no sleeps.
 """
 
@@ -19,10 +19,11 @@ from launcher.results import plot
 from launcher.results.logs import DroneLog, LogTail, read_log
 from launcher.results.report import print_table, summarize
 from launcher.simulation.simulator import SimConfig, simulate
+from swarmd import eventlog as el
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
+from swarmd.eventlog import EventLog
 from swarmd.mission import Manifest, Truth
-from swarmd.replay import EventLog
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -34,26 +35,22 @@ def planned() -> tuple[Manifest, Truth, list[object]]:
 
 
 def write_mission_log(path: Path, drone: int, *, finish: bool = True) -> None:
-    """The lines a daemon writes for a two-step mission (fields as swarmd.daemon logs them)."""
+    """The records a daemon writes for a two-step mission."""
     log = EventLog(path, drone, wall_clock=lambda: 1000.0)
-    log.write("start", 0.0, mission_id="m", drone=drone, pid=4242, time_scale=10.0,
-              roster=[0, 1, 2], alive=[0, 1, 2], waited_s=0.5)  # fmt: skip
-    log.write("phase", 0.0, step=0, attempt=0, phase="fly")
-    log.write("fly", 0.0, step=0, target_enu_m=[10.0, 20.0])
-    reports = [[0, [1.0, 2.0]], [1, [3.0, 4.0]], [2, [500.0, 500.0]]]
-    log.write("abstained", 30.0, step=0, attempt=0, reason="no_support", reports=reports,
-              threshold=3)  # fmt: skip
-    log.write("decided", 40.0, step=0, attempt=1, waypoint_enu_m=[5.0, 6.0], inliers=[0, 1],
-              outliers=[2], adopted=False, reports=reports, threshold=2)  # fmt: skip
-    log.write("excluded", 41.0, step=0, excluded=2, reason="strikes")
-    log.write("phase", 41.0, step=1, attempt=0, phase="commit")
-    log.write("membership", 42.0, alive=[0, 1])
-    log.write("decided", 80.0, step=1, attempt=0, waypoint_enu_m=[7.0, 8.0], inliers=[0, 1],
-              outliers=[], adopted=True, reports=[], threshold=0)  # fmt: skip
+    ids = tuple(map(DroneId, range(3)))
+    log.write(el.Start("m", pid=4242, time_scale=10.0, roster=ids, alive=ids, waited_s=0.5), 0.0)
+    log.write(el.PhaseChanged(step=0, attempt=0, phase="fly"), 0.0)
+    log.write(el.Fly(step=0, target_enu_m=(10.0, 20.0)), 0.0)
+    reports = ((ids[0], (1.0, 2.0)), (ids[1], (3.0, 4.0)), (ids[2], (500.0, 500.0)))
+    log.write(el.Abstained(0, 0, "no_support", reports, threshold=3), 30.0)
+    log.write(el.Decided(0, 1, (5.0, 6.0), ids[:2], ids[2:], False, reports, threshold=2), 40.0)
+    log.write(el.Excluded(step=0, excluded=ids[2], reason="strikes"), 41.0)
+    log.write(el.PhaseChanged(step=1, attempt=0, phase="commit"), 41.0)
+    log.write(el.Membership(alive=ids[:2]), 42.0)
+    log.write(el.Decided(1, 0, (7.0, 8.0), ids[:2], (), True, (), threshold=0), 80.0)
     if finish:
-        log.write("finished", 80.0, waypoint_enu_m=[7.0, 8.0])
-        log.write("exit", 81.0, code=0, reason="finished", rejections={"stale_step": 3},
-                  queue_overflow=0)  # fmt: skip
+        log.write(el.Finished(waypoint_enu_m=(7.0, 8.0)), 80.0)
+        log.write(el.Exit(0, "finished", rejections={"stale_step": 3}, queue_overflow=0), 81.0)
     log.close()
 
 
