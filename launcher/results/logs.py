@@ -1,35 +1,39 @@
 """Reading drone logs: the JSON-lines files `swarmd --log FILE` writes.
 
-Every line is one object with "t_wall", "t_mission", "drone" and "event". A
-`DroneLog` folds those lines into what the launcher needs: the drone's decisions,
-exclusions, abort or finish (as `launcher.results.report.DroneRecord` wants them), its pid
-and exit, and its latest phase for live progress.
+Lines are read through the log's one schema (`swarmd.eventlog`). A `DroneLog` folds
+them into what the launcher needs: the drone's decisions, exclusions, abort or finish
+(as `launcher.results.report.DroneRecord` wants them), its pid and exit, and its latest
+phase for live progress.
 
 `LogTail` reads a file that is still being written: it keeps its offset and only
 hands over complete lines, so a line caught half-written is read on the next poll.
 At the end (`final=True`) a truncated last line, such as a process killed mid-write
 leaves, is tried once and counted as bad if it does not parse. A bad line never
 raises: logs come from other processes, and one broken line must not lose the rest.
+It is counted in `bad_lines`, and the first few `LogFormatError`s are kept in
+`problems`, naming the file, the line and what is wrong.
 """
 
 from __future__ import annotations
 
-import json
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from launcher.results.report import DroneRecord
+from swarmd import eventlog as el
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
 
 READ_CHUNK = 1 << 20
+MAX_PROBLEMS = 10  # bad lines whose error is kept; the rest are only counted
 
 
 @dataclass
 class DroneLog:
-    """Everything one drone's log says, folded line by line (see `apply`)."""
+    """Everything one drone's log says, folded entry by entry (see `apply`)."""
 
     drone: DroneId | None = None
     mission_id: str | None = None
@@ -55,32 +59,39 @@ class DroneLog:
     queue_overflow: int = 0
     lines: int = 0
     bad_lines: int = 0
+    problems: list[str] = field(default_factory=list)
+    path: Path | str = "<log>"  # what errors name
+    _reader: el.LogReader | None = field(default=None, init=False, repr=False)
+    _line: int = field(default=0, init=False, repr=False)
 
     def feed_line(self, line: str) -> None:
-        """Parse and apply one line; a line that is not a valid event is counted, not raised."""
-        if not line.strip():
-            return
+        """Read and apply the next line; one the schema does not describe is counted
+        (and its error kept in `problems`), not raised."""
+        self._line += 1
+        if self._reader is None:
+            self._reader = el.LogReader(self.path)
         try:
-            obj = json.loads(line)
-            if not isinstance(obj, dict):
-                raise TypeError("not an object")
-            self.apply(obj)
-        except (ValueError, TypeError, KeyError, IndexError):
+            entry = self._reader.parse(line, self._line)
+        except el.LogFormatError as err:
             self.bad_lines += 1
+            if len(self.problems) < MAX_PROBLEMS:
+                self.problems.append(str(err))
             return
-        self.lines += 1
+        if entry is not None:
+            self.apply(entry)
+            self.lines += 1
 
-    def apply(self, obj: dict[str, Any]) -> None:
-        """Fold one event object in. Raises KeyError/TypeError/ValueError on a malformed one."""
-        handler = _HANDLERS.get(str(obj["event"]))
+    def apply(self, entry: el.Entry) -> None:
+        """Fold one checked entry in."""
+        handler = _HANDLERS.get(type(entry.record))
         if handler is not None:
-            handler(self, obj)
-        if self.drone is None and obj.get("drone") is not None:  # every line names its logger
-            self.drone = DroneId(int(obj["drone"]))
-        if obj.get("t_wall") is not None:
-            self.last_wall = float(obj["t_wall"])
-        if obj.get("t_mission") is not None:
-            self.mission_time_s = max(self.mission_time_s, float(obj["t_mission"]))
+            handler(self, entry.record)
+        if isinstance(entry.record, el.Start):
+            self.started_wall = entry.t_wall_s
+        if self.drone is None:  # every line names its logger
+            self.drone = entry.drone
+        self.last_wall = entry.t_wall_s
+        self.mission_time_s = max(self.mission_time_s, entry.t_mission_s)
 
     @property
     def started(self) -> bool:
@@ -105,106 +116,70 @@ class DroneLog:
         )
 
 
-def _vector(value: Any) -> tuple[float, ...]:
-    if not isinstance(value, list | tuple):
-        raise TypeError("expected a vector")
-    return tuple(float(x) for x in value)
+def _on_start(log: DroneLog, r: el.Start) -> None:
+    log.mission_id, log.pid, log.time_scale = r.mission_id, r.pid, r.time_scale
+    log.alive = frozenset(r.roster)
 
 
-def _ids(value: Any) -> tuple[DroneId, ...]:
-    return tuple(DroneId(int(x)) for x in value)
+def _on_phase(log: DroneLog, r: el.PhaseChanged) -> None:
+    log.step, log.attempt, log.phase = r.step, r.attempt, r.phase
 
 
-def _reports(value: Any) -> ev.Reports:
-    return tuple((DroneId(int(drone)), _vector(pos)) for drone, pos in value or ())
+def _on_fly(log: DroneLog, r: el.Fly) -> None:
+    log.targets.append((r.step, r.target_enu_m))
 
 
-def _on_start(log: DroneLog, obj: dict[str, Any]) -> None:
-    log.mission_id = str(obj.get("mission_id", ""))
-    log.pid = int(obj["pid"]) if obj.get("pid") is not None else None
-    log.time_scale = float(obj["time_scale"]) if obj.get("time_scale") is not None else None
-    log.started_wall = float(obj["t_wall"])
-    if obj.get("roster") is not None:
-        log.alive = frozenset(_ids(obj["roster"]))
-
-
-def _on_phase(log: DroneLog, obj: dict[str, Any]) -> None:
-    log.step, log.attempt, log.phase = int(obj["step"]), int(obj["attempt"]), str(obj["phase"])
-
-
-def _on_fly(log: DroneLog, obj: dict[str, Any]) -> None:
-    log.targets.append((int(obj["step"]), _vector(obj["target_enu_m"])))
-
-
-def _on_decided(log: DroneLog, obj: dict[str, Any]) -> None:
-    decided = ev.Decided(
-        step=int(obj["step"]),
-        attempt=int(obj["attempt"]),
-        waypoint_enu_m=_vector(obj["waypoint_enu_m"]),
-        inliers=_ids(obj.get("inliers", ())),
-        outliers=_ids(obj.get("outliers", ())),
-        adopted=bool(obj.get("adopted", False)),
-        reports=_reports(obj.get("reports")),
-        threshold=int(obj.get("threshold", 0)),
-    )
+def _on_decided(log: DroneLog, r: el.Decided) -> None:
+    fields = (r.waypoint_enu_m, r.inliers, r.outliers, r.adopted, r.reports, r.threshold)
+    decided = ev.Decided(r.step, r.attempt, *fields)
     log.decisions[decided.step] = decided  # a later attempt's decision is the one followed
 
 
-def _on_abstained(log: DroneLog, obj: dict[str, Any]) -> None:
-    log.abstentions.append(
-        ev.Abstained(
-            int(obj["step"]),
-            int(obj["attempt"]),
-            str(obj["reason"]),
-            _reports(obj.get("reports")),
-            int(obj.get("threshold", 0)),
-        )
-    )
+def _on_abstained(log: DroneLog, r: el.Abstained) -> None:
+    log.abstentions.append(ev.Abstained(r.step, r.attempt, r.reason, r.reports, r.threshold))
 
 
-def _on_withdrew(log: DroneLog, obj: dict[str, Any]) -> None:
-    log.withdrawals.append(ev.Withdrew(int(obj["step"]), int(obj["attempt"]), str(obj["reason"])))
+def _on_withdrew(log: DroneLog, r: el.Withdrew) -> None:
+    log.withdrawals.append(ev.Withdrew(r.step, r.attempt, r.reason))
 
 
-def _on_excluded(log: DroneLog, obj: dict[str, Any]) -> None:
-    # "drone" is the logger, as on every line; the peer it excluded is "excluded".
-    excluded = ev.Excluded(DroneId(int(obj["excluded"])), str(obj["reason"]))
-    log.exclusions.append((int(obj["step"]), excluded))
+def _on_excluded(log: DroneLog, r: el.Excluded) -> None:
+    log.exclusions.append((r.step, ev.Excluded(r.excluded, r.reason)))
 
 
-def _on_aborted(log: DroneLog, obj: dict[str, Any]) -> None:
-    log.aborted = ev.Aborted(int(obj["step"]), str(obj["reason"]))
+def _on_aborted(log: DroneLog, r: el.Aborted) -> None:
+    log.aborted = ev.Aborted(r.step, r.reason)
     log.phase = "aborted"
 
 
-def _on_finished(log: DroneLog, obj: dict[str, Any]) -> None:
+def _on_finished(log: DroneLog, r: el.Finished) -> None:
     log.finished = True
     log.phase = "done"
 
 
-def _on_membership(log: DroneLog, obj: dict[str, Any]) -> None:
-    log.alive = frozenset(_ids(obj["alive"]))
+def _on_membership(log: DroneLog, r: el.Membership) -> None:
+    log.alive = frozenset(r.alive)
 
 
-def _on_exit(log: DroneLog, obj: dict[str, Any]) -> None:
-    log.exit_code = int(obj["code"])
-    log.exit_reason = str(obj.get("reason", ""))
-    log.rejections = Counter({str(k): int(v) for k, v in (obj.get("rejections") or {}).items()})
-    log.queue_overflow = int(obj.get("queue_overflow", 0))
+def _on_exit(log: DroneLog, r: el.Exit) -> None:
+    log.exit_code, log.exit_reason = r.code, r.reason
+    log.rejections = Counter(r.rejections)
+    log.queue_overflow = r.queue_overflow
 
 
-_HANDLERS = {
-    "start": _on_start,
-    "phase": _on_phase,
-    "fly": _on_fly,
-    "decided": _on_decided,
-    "abstained": _on_abstained,
-    "withdrew": _on_withdrew,
-    "aborted": _on_aborted,
-    "finished": _on_finished,
-    "excluded": _on_excluded,
-    "membership": _on_membership,
-    "exit": _on_exit,
+# The kinds the launcher folds; the others (header, revealed, ...) only stamp the time.
+_HANDLERS: dict[type[el.Record], Callable[[DroneLog, Any], None]] = {
+    el.Start: _on_start,
+    el.PhaseChanged: _on_phase,
+    el.Fly: _on_fly,
+    el.Decided: _on_decided,
+    el.Abstained: _on_abstained,
+    el.Withdrew: _on_withdrew,
+    el.Aborted: _on_aborted,
+    el.Finished: _on_finished,
+    el.Excluded: _on_excluded,
+    el.Membership: _on_membership,
+    el.Exit: _on_exit,
 }
 
 
@@ -213,7 +188,7 @@ class LogTail:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self.log = DroneLog()
+        self.log = DroneLog(path=path)
         self._offset = 0
         self._partial = b""
 

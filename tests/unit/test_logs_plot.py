@@ -111,22 +111,45 @@ def test_a_killed_writers_half_line_is_counted_not_raised(tmp_path: Path) -> Non
     assert set(log.decisions) == {0, 1}  # everything before it is intact
 
 
+HEADER = json.dumps(
+    {"t_wall": 1.0, "t_mission": 0.0, "drone": 0, "event": "header", "schema_version": 1}
+)
+
+
 @pytest.mark.parametrize(
-    "line",
+    ("line", "problem"),
     [
-        "not json",
-        "[1, 2, 3]",
-        '{"drone": 0}',
-        '{"event": "decided", "step": "zero"}',
-        '{"event": "decided", "step": 0, "attempt": 0, "waypoint_enu_m": 5}',
-        '{"event": "excluded", "step": 0}',
-        '{"event": "exit", "code": null}',
+        ("not json", "not JSON"),
+        ("[1, 2, 3]", "not a JSON object"),
+        ('{"drone": 0}', 'no "event" field'),
+        ('{"event": "landed"}', "unknown record kind 'landed'"),
+        ('{"event": "decided", "step": "zero"}', "missing field(s) 't_wall'"),
+        (
+            '{"t_wall": 1.0, "t_mission": 2.0, "drone": 0, "event": "withdrew", "step": "zero",'
+            ' "attempt": 0, "reason": "no_fix"}',
+            "field 'step': expected an integer, got a string",
+        ),
+        ('{"event": "excluded", "step": 0}', "missing field(s)"),
+        ('{"event": "exit", "code": null}', "missing field(s)"),
     ],
 )
-def test_malformed_lines_never_raise(line: str) -> None:
-    log = DroneLog()
+def test_malformed_lines_never_raise(line: str, problem: str) -> None:
+    log = DroneLog(path="drone-0.jsonl")
+    log.feed_line(HEADER)
     log.feed_line(line)
-    assert log.bad_lines == 1 and log.lines == 0
+    assert log.bad_lines == 1 and log.lines == 1
+    [said] = log.problems
+    assert said.startswith("drone-0.jsonl:2: ") and problem in said, said
+
+
+def test_a_log_of_another_schema_version_is_refused_line_by_line() -> None:
+    log = DroneLog(path="drone-0.jsonl")
+    log.feed_line(HEADER.replace('"schema_version": 1', '"schema_version": 2'))
+    log.feed_line(
+        '{"t_wall": 1.0, "t_mission": 0.0, "drone": 0, "event": "membership", "alive": [0]}'
+    )
+    assert log.bad_lines == 2 and log.lines == 0 and not log.alive
+    assert "schema version 2" in log.problems[0] and "version 2" in log.problems[1]
 
 
 def test_a_missing_log_is_an_empty_one(tmp_path: Path) -> None:
