@@ -30,6 +30,8 @@ class LogReader:
     def __init__(self, path: Path | str) -> None:
         self.path = path
         self.drone: DroneId | None = None  # the logger, as the first header names it
+        self._headed = False  # under a header of our version
+        self._refused: int | None = None  # the version of the last header refused, if any
 
     def parse(self, text: str, line: int) -> Entry | None:
         """The entry on line number `line` (1-based), or None if the line is blank."""
@@ -76,22 +78,29 @@ class LogReader:
 
     def _check_order(self, entry: Entry) -> None:
         record = entry.record
-        if isinstance(record, Header) and record.schema_version != SCHEMA_VERSION:
-            raise self._error(
-                entry.line,
-                f"schema version {record.schema_version}; this reader reads only version "
-                f"{SCHEMA_VERSION} (swarmd.eventlog)",
-            )
-        if self.drone is None and not isinstance(record, Header):
-            raise self._error(
-                entry.line,
-                f"a {record.kind!r} record before the header line: not a log of schema "
-                f"version {SCHEMA_VERSION} (logs from before schema versions have no header)",
-            )
+        if isinstance(record, Header):
+            self._headed = record.schema_version == SCHEMA_VERSION
+            if not self._headed:
+                self._refused = record.schema_version
+                raise self._error(
+                    entry.line,
+                    f"schema version {record.schema_version}; this reader reads only version "
+                    f"{SCHEMA_VERSION} (swarmd.eventlog)",
+                )
+        elif not self._headed:
+            raise self._error(entry.line, f"a {record.kind!r} record {self._before()}")
         if self.drone is None:
             self.drone = entry.drone
         elif entry.drone != self.drone:
             raise self._error(entry.line, f"drone {entry.drone} in the log of drone {self.drone}")
+
+    def _before(self) -> str:
+        if self._refused is not None:
+            return f"after a header of schema version {self._refused}, which this reader refused"
+        return (
+            f"before the header line: not a log of schema version {SCHEMA_VERSION} "
+            "(logs from before schema versions have no header)"
+        )
 
     def _error(self, line: int, problem: str) -> LogFormatError:
         return LogFormatError(self.path, line, problem)
