@@ -20,6 +20,7 @@ import pytest
 
 from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
 from launcher.results.logs import read_log as fold_log
+from swarmd import eventlog
 from swarmd.codec import encode, frame
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId, Evidence, Header, Message, MessageKind, Reveal, Withdraw
@@ -189,12 +190,17 @@ def test_every_log_line_has_the_common_fields(
 ) -> None:
     fly([make_daemon(planned, network, i, log_dir) for i in range(5)], network.clock)
     names = set()
-    for line in (log_dir / "drone-2.jsonl").read_text().splitlines():
+    lines = (log_dir / "drone-2.jsonl").read_text().splitlines()
+    for line in lines:
         record = json.loads(line)
         assert {"t_wall", "t_mission", "drone", "event"} <= set(record)
         assert record["drone"] == 2
         names.add(record["event"])
     assert {"start", "phase", "fly", "decided", "finished", "membership", "exit"} <= names
+    # The schema reads every line back as it was written, the versioned header first.
+    entries = read_log(log_dir / "drone-2.jsonl")
+    assert entries[0].record == eventlog.Header(eventlog.SCHEMA_VERSION)
+    assert [to_json(e) for e in entries] == [json.loads(line) for line in lines]
 
 
 def test_telemetry_is_published_a_few_times_a_second(
