@@ -15,7 +15,8 @@ from typing import Protocol
 
 from swarmd.core import events as ev
 from swarmd.errors import VehicleError
-from swarmd.mission import Manifest
+from swarmd.mission import Manifest, Origin
+from swarmd.vehicle.autopilot import AutopilotOptions
 from swarmd.vehicle.rf import Emitter
 
 VehicleEvent = ev.Arrived | ev.Fix
@@ -53,6 +54,8 @@ class VehicleSpec:
     arrival_tolerance_m: float
     sigma_m: float
     seed: int
+    origin: Origin | None = None  # ENU (0, 0, 0) on WGS-84: for backends that need it
+    autopilot: AutopilotOptions | None = None  # the run's options for an autopilot backend
 
 
 VehicleFactory = Callable[[VehicleSpec, random.Random], Vehicle]
