@@ -2,8 +2,13 @@
 
     swarmd --manifest DIR/manifest.json --clue DIR/clues/drone-<i>.json
            [--zenoh-connect ENDPOINT ...] [--zenoh-listen ENDPOINT] [--mode client|peer]
-           [--no-multicast] [--zenoh-config FILE] [--vehicle kinematic] [--log FILE]
-           [--time-scale X] [--start-wait S] [--lease S]
+           [--no-multicast] [--zenoh-config FILE] [--vehicle kinematic|ardupilot]
+           [--mavlink URL] [--on-finish land|rtl|hold] [--altitude-m M] [--ready-timeout S]
+           [--log FILE] [--time-scale X] [--start-wait S] [--lease S]
+
+With an autopilot (`--vehicle ardupilot --mavlink URL`) the vehicle is connected,
+armed and airborne before the drone joins the bus (`swarmd.vehicle.autopilot`), and
+on every way out, the mission's end included, it does what `--on-finish` says.
 
 Exit codes: 0 the mission finished; 1 it aborted (no decision within the retry
 budget); 2 bad usage or input (one line on stderr); 128 + N after signal N (130 for
@@ -15,6 +20,7 @@ session must not cross a fork.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import signal
@@ -34,7 +40,8 @@ from swarmd.mission import Clue, Manifest, load_clue, load_manifest
 from swarmd.transport import keys
 from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, ZenohBus, zenoh_config
 from swarmd.vehicle import kinematic as _kinematic  # noqa: F401 - registers 'kinematic'
-from swarmd.vehicle.base import VEHICLES, make_vehicle, spec_for
+from swarmd.vehicle.autopilot import ON_FINISH, AutopilotOptions, AutopilotVehicle
+from swarmd.vehicle.base import VEHICLES, VehicleSpec, make_vehicle, spec_for
 
 EXIT_USAGE = 2
 
@@ -58,6 +65,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--zenoh-config", type=Path, help="zenoh JSON5 config (TLS, auth...); its keys win"
     )
     p.add_argument("--vehicle", default="kinematic", help="vehicle backend")
+    p.add_argument("--mavlink", metavar="URL", help="the autopilot's pymavlink connection")
+    p.add_argument("--on-finish", choices=ON_FINISH, default="land", help="at the end")
+    p.add_argument(
+        "--altitude-m", type=float, default=20.0, help="above home: take-off and 2-D missions"
+    )
+    p.add_argument(
+        "--ready-timeout", type=float, default=180.0, help="wall s to get the vehicle airborne"
+    )
     p.add_argument("--log", type=Path, help="JSON-lines event log to append to")
     p.add_argument("--time-scale", type=float, default=1.0, help="mission s per wall s")
     p.add_argument(
@@ -95,6 +110,10 @@ def check_args(args: argparse.Namespace) -> None:
     if args.vehicle not in VEHICLES:
         known = ", ".join(sorted(VEHICLES))
         raise ConfigError(f"--vehicle: unknown backend {args.vehicle!r} (known: {known})")
+    if (args.vehicle == "ardupilot") != (args.mavlink is not None):
+        raise ConfigError("--vehicle ardupilot and --mavlink URL go together")
+    if args.mavlink is not None:
+        autopilot_options(args)  # ConfigError for a bad URL, altitude or timeout
     for flag, path in (("--manifest", args.manifest), ("--clue", args.clue)):
         if not path.is_file():
             raise ConfigError(f"{flag} {path}: no such file")
@@ -117,7 +136,7 @@ def run_drone(
     `args` are this parser's; a zombie passes its hook and the coalition's key
     expression in `extra_subscriptions` (its samples reach `outgoing.observe`)."""
     me = DroneId(clue.drone_id)
-    vehicle = make_vehicle(args.vehicle, spec_for(manifest, clue.drone_id, random_seed()))
+    vehicle = make_vehicle(args.vehicle, vehicle_spec(args, manifest, clue.drone_id))
     config = zenoh_config(
         args.mode,
         connect=args.zenoh_connect,
@@ -127,15 +146,22 @@ def run_drone(
         multicast=False if args.no_multicast else None,
     )
     log = EventLog(args.log, clue.drone_id)
+    autopilot = vehicle if isinstance(vehicle, AutopilotVehicle) else None
     try:
+        if autopilot is not None:
+            # Airborne before we join: our liveliness token then means "ready to fly".
+            caught = catch_signals()  # landing on a signal needs the process alive
+            if not autopilot.prepare(args.ready_timeout, lambda: bool(caught)):
+                return 128 + caught[0]
         subscriptions = [keys.all_messages(manifest.mission_id)]
         subscriptions += [keys.all_gnss_emitters(manifest.mission_id), *extra_subscriptions]
         bus = ZenohBus.open(
             config, manifest.mission_id, me, subscriptions, open_timeout_s=args.start_wait
         )
-        # Only now: a signal while the session is still opening just ends the process,
-        # which has nothing to close yet (and should not sit out the open timeout).
-        signals = catch_signals()
+        # Only now (for a kinematic drone): a signal while the session is still opening
+        # just ends the process, which has nothing to close yet (and should not sit out
+        # the open timeout).
+        signals = caught if autopilot is not None else catch_signals()
         try:
             daemon = Daemon(
                 manifest,
@@ -150,7 +176,31 @@ def run_drone(
         finally:
             bus.close()
     finally:
+        if autopilot is not None:
+            autopilot.finish()  # land, rtl or hold, unless a pilot is in charge
+            autopilot.close()
         log.close()
+
+
+def autopilot_options(args: argparse.Namespace) -> AutopilotOptions:
+    """The autopilot flags as options; ConfigError (from the options) if one is bad."""
+    if not (math.isfinite(args.ready_timeout) and args.ready_timeout > 0):
+        raise ConfigError(f"--ready-timeout must be a positive number, got {args.ready_timeout}")
+    return AutopilotOptions(
+        url=args.mavlink,
+        on_finish=args.on_finish,
+        altitude_m=args.altitude_m,
+        ready_timeout_s=args.ready_timeout,
+    )
+
+
+def vehicle_spec(args: argparse.Namespace, manifest: Manifest, drone: int) -> VehicleSpec:
+    """The vehicle spec from the manifest, with the origin and the autopilot's options
+    for an autopilot backend."""
+    spec = spec_for(manifest, drone, random_seed())
+    if args.mavlink is None:
+        return spec
+    return dataclasses.replace(spec, origin=manifest.origin, autopilot=autopilot_options(args))
 
 
 def catch_signals() -> list[int]:
