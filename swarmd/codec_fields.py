@@ -2,12 +2,12 @@
 
 Every check raises `Reject(reason)`; the codec's public entry points turn that into
 `PeerMisbehaved` (input from a peer) or `ValueError` (a message we were about to send).
-Nothing here is public API outside the codec; `Reason` is re-exported by `swarmd.codec`.
+Nothing here is public API outside the codec. `Reason` lives in `swarmd.core.reasons`
+(every layer counts refusals by it) and is re-exported here and by `swarmd.codec`.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Callable, Container, Sequence
 from dataclasses import dataclass
@@ -29,35 +29,13 @@ from swarmd.core.messages import (
     Reveal,
     Withdraw,
 )
+from swarmd.core.reasons import Reason as Reason  # noqa: PLC0414 - re-exported for the codec
 
 MAX_DRONES = 256
 MAX_MESSAGE_BYTES = 4096  # any envelope but an Evidence (see swarmd.codec)
 MAX_TEXT_BYTES = 64  # mission ids and withdraw/abstain reasons
 MAX_COUNTER = 2**32 - 1  # steps and attempts; far above any mission, far below int64
 MAX_COORD_M = 1e7  # |ENU coordinate|; beyond this a point is nonsense and squares overflow
-
-
-class Reason(enum.StrEnum):
-    """Why input was rejected (`PeerMisbehaved.reason`): one stable string per cause."""
-
-    OVERSIZED = "oversized"  # longer than the cap for its kind
-    MALFORMED = "malformed"  # not msgpack within the limits, or not an 8-item envelope
-    BAD_VERSION = "bad_version"  # first item is not the integer VERSION
-    WRONG_MISSION = "wrong_mission"
-    UNKNOWN_PHASE = "unknown_phase"
-    UNKNOWN_SENDER = "unknown_sender"  # sender id outside the manifest roster
-    NON_CANONICAL = "non_canonical"  # valid msgpack, but not the bytes `encode` writes
-    BAD_SIGNATURE = "bad_signature"
-    BAD_MAC = "bad_mac"  # a frame whose tag for us is not the claimed sender's
-    WRONG_TYPE = "wrong_type"  # e.g. a bool or float where an int belongs
-    BAD_KEYS = "bad_keys"  # body keys missing, unknown, extra or out of order
-    WRONG_DIMENSION = "wrong_dimension"
-    NON_FINITE = "non_finite"
-    BAD_FIELD = "bad_field"  # right type, bad value: length, range, duplicate, roster
-    EVIDENCE_INVALID = "evidence_invalid"  # an enclosed envelope does not decode and verify
-    EVIDENCE_NOT_ACCUSED = "evidence_not_accused"  # an enclosed sender is not the accused
-    EVIDENCE_NESTED = "evidence_nested"  # an enclosed envelope is itself Evidence
-    EVIDENCE_NOT_CONFLICT = "evidence_not_conflict"  # not one slot, or the same envelope
 
 
 class Reject(Exception):  # noqa: N818 - a signal inside the codec, never escapes it

@@ -7,6 +7,8 @@ catching our own bugs (which stay plain exceptions and raise loudly).
 
 from __future__ import annotations
 
+from swarmd.core.reasons import Reason
+
 
 class SwarmError(Exception):
     """Base of every error geoswarm raises on purpose."""
@@ -39,7 +41,7 @@ class VehicleError(SwarmError):
 class PeerMisbehaved(SwarmError):  # noqa: N818 - the name reads as the event it records
     """A peer sent input we reject. Recorded and counted, never fatal."""
 
-    def __init__(self, sender: int | None, reason: str) -> None:
+    def __init__(self, sender: int | None, reason: Reason) -> None:
         super().__init__(f"peer {sender}: {reason}")
         self.sender = sender
         self.reason = reason

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from swarmd.core.messages import DroneId, Message
+from swarmd.core.reasons import Reason
 
 # ---- events: the outside world, fed to Node.handle --------------------------------
 
@@ -32,10 +33,10 @@ class Received:
 
 @dataclass(frozen=True)
 class Rejected:
-    """The codec refused bytes off the network; the core counts the reason."""
+    """The shell refused input (the codec, or its own intake); the core counts the reason."""
 
     now: float
-    reason: str
+    reason: Reason
 
 
 @dataclass(frozen=True)

@@ -72,7 +72,9 @@ from swarmd.core.messages import (
     pack_seen,
 )
 from swarmd.core.params import ProtocolParams
+from swarmd.core.placement import Placement, placement
 from swarmd.core.randomness import Randomness
+from swarmd.core.reasons import Reason
 from swarmd.core.round import Round, header
 
 
@@ -161,7 +163,7 @@ class Node:
     alive: frozenset[DroneId] = frozenset()
     excluded: set[DroneId] = field(default_factory=set)
     strikes: Counter[DroneId] = field(default_factory=Counter)
-    rejections: Counter[str] = field(default_factory=Counter)
+    rejections: Counter[Reason] = field(default_factory=Counter)
     records: dict[RecordKey, _Record] = field(default_factory=dict)
     pending: list[ev.Received] = field(default_factory=list)
     arrived: bool = False  # at this step's target
@@ -247,41 +249,23 @@ class Node:
         if sender == self.me:
             return  # our own publication looped back
         if sender in self.excluded:
-            self.rejections["excluded_sender"] += 1
+            self.rejections[Reason.EXCLUDED_SENDER] += 1
             return
         if not recorded and not self._record(msg, event.envelope, direct=not event.relayed):
             return
         if event.relayed:
             return
-        where = self._placement(msg)
-        if where == "now":
+        where = placement(msg, self.step, self.attempt, self.left_decision is not None)
+        if where is Placement.NOW:
             self._route(msg, event)
-        elif where == "left" and isinstance(msg, Decide):
+        elif where is Placement.LEFT and isinstance(msg, Decide):
             self._check_seen(msg)
-        elif where == "left":
+        elif where is Placement.LEFT:
             self._answer_abstention(msg.header.attempt)
-        elif where == "later":
+        elif where is Placement.LATER:
             self._hold_for_later(event)
         else:
             self.rejections[where] += 1
-
-    def _placement(self, msg: Message) -> str:
-        """'now', 'later', or the reason to drop a message for its step and attempt."""
-        h = msg.header
-        if isinstance(msg, Decide | Evidence) and h.step == self.step:
-            return "now"  # decisions from any attempt count; evidence is timeless
-        if isinstance(msg, Decide) and h.step == self.step - 1:
-            return "left"  # too late to follow, not to check what it saw
-        if isinstance(msg, Abstain) and h.step == self.step - 1:
-            # `left_decision` is always the step just left (None: we adopted it).
-            return "left" if self.left_decision is not None else "stale_step"
-        if h.step < self.step or (h.step == self.step and h.attempt < self.attempt):
-            return "stale_step"
-        if h.step > self.step + 1:
-            return "future_step"
-        if h.step == self.step + 1 or h.attempt > self.attempt:
-            return "later"
-        return "now"
 
     def _route(self, msg: Message, event: ev.Received) -> None:
         if isinstance(msg, Commit):
@@ -310,7 +294,7 @@ class Node:
             else:
                 self.round.freeze(event.now)
         reason = self.round.add_reveal(msg, event.envelope, self.params.commit_reveal)
-        if reason == "reveal_mismatch":
+        if reason is Reason.REVEAL_MISMATCH:
             self._strike(sender)
         self._count(reason)
 
@@ -341,7 +325,7 @@ class Node:
         if direct and not first.direct:
             first.direct = True  # seen relayed before; this is the real delivery
             return True
-        self.rejections["duplicate"] += 1
+        self.rejections[Reason.DUPLICATE] += 1
         return False
 
     def _prove_equivocation(self, accused: DroneId, first: bytes, second: bytes, step: int) -> None:
@@ -643,13 +627,13 @@ class Node:
             own.sent = True
             self._publish(own.decide)  # a resend is byte-identical: a duplicate, not a lie
 
-    def _count(self, reason: str | None) -> None:
+    def _count(self, reason: Reason | None) -> None:
         if reason is not None:
             self.rejections[reason] += 1
 
     def _hold_for_later(self, event: ev.Received) -> None:
         if len(self.pending) >= BUFFER_PER_DRONE * self.params.drones:
-            self.rejections["buffer_full"] += 1
+            self.rejections[Reason.BUFFER_FULL] += 1
             return
         self.pending.append(event)
 

@@ -1,7 +1,7 @@
 """Bookkeeping for one attempt at one step: commitments, reveals, withdrawals.
 
 A `Round` only records and checks; the node decides when phases change. Every
-refusal is returned as a reason string, which the node counts.
+refusal is returned as a `Reason`, which the node counts.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from swarmd.core.messages import (
     seen_entry,
     seen_pairs,
 )
+from swarmd.core.reasons import Reason
 
 
 @dataclass
@@ -51,22 +52,22 @@ class Round:
     def frozen(self) -> bool:
         return self.frozen_at is not None
 
-    def add_commit(self, sender: DroneId, digest: bytes) -> str | None:
+    def add_commit(self, sender: DroneId, digest: bytes) -> Reason | None:
         if self.frozen:
-            return "late_commit"
+            return Reason.LATE_COMMIT
         self.commits[sender] = digest
         return None
 
-    def add_reveal(self, reveal: Reveal, envelope: bytes, commit_reveal: bool) -> str | None:
+    def add_reveal(self, reveal: Reveal, envelope: bytes, commit_reveal: bool) -> Reason | None:
         sender = reveal.header.sender
         if commit_reveal:
             digest = self.commits.get(sender)
             if digest is None:
-                return "uncommitted_reveal"
+                return Reason.UNCOMMITTED_REVEAL
             if commitment_digest(reveal.header, reveal.pos_enu_m, reveal.nonce) != digest:
-                return "reveal_mismatch"
+                return Reason.REVEAL_MISMATCH
         elif self.frozen:
-            return "late_reveal"
+            return Reason.LATE_REVEAL
         self.reveals[sender] = (reveal.pos_enu_m, envelope)
         return None
 

@@ -35,6 +35,7 @@ from swarmd.core.messages import (
 )
 from swarmd.core.node import TRANSITIONS, IllegalTransitionError, Node, Phase
 from swarmd.core.params import ProtocolParams
+from swarmd.core.reasons import Reason
 from swarmd.crypto import Signer
 
 MISSION = "node-test"
@@ -142,7 +143,7 @@ def phase(node: Node) -> Phase:
 
 
 def rejected(node: Node, reason: str) -> int:
-    return node.rejections[reason]
+    return node.rejections[Reason(reason)]  # Reason(...) also checks the name is one
 
 
 # ---- driving our own drone -------------------------------------------------------------------
@@ -674,11 +675,11 @@ def run_until_hold(node: Node) -> None:
 
 def test_codec_rejections_and_our_own_loopback_are_counted_apart() -> None:
     node = make_node()
-    node.handle(ev.Rejected(1.0, "bad_signature"))
-    node.handle(ev.Rejected(1.1, "bad_signature"))
-    node.handle(ev.Rejected(1.2, "oversized"))
+    node.handle(ev.Rejected(1.0, Reason.BAD_SIGNATURE))
+    node.handle(ev.Rejected(1.1, Reason.BAD_SIGNATURE))
+    node.handle(ev.Rejected(1.2, Reason.OVERSIZED))
     node.handle(rx(1.3, commit(ME)))  # our own publication coming back: ignored silently
-    assert dict(node.rejections) == {"bad_signature": 2, "oversized": 1}
+    assert dict(node.rejections) == {"bad_signature": 2, "oversized": 1}  # counted as strings
     assert ME not in node.round.commits
 
 
