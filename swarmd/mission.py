@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Literal, TypeVar
 
 from swarmd.config import from_mapping, load_file, to_mapping
-from swarmd.core.params import ProtocolParams
+from swarmd.core.params import ProtocolParams, ProtocolTiming
 from swarmd.crypto import Signer, Verifier
 from swarmd.errors import ConfigError, MissionError
 
@@ -36,19 +36,10 @@ class Origin:
 
 
 @dataclass(frozen=True)
-class Timing:
-    """Protocol deadlines and tolerances, in mission seconds and metres."""
+class Timing(ProtocolTiming):
+    """The manifest's `timing`: the protocol's deadlines and tolerances (their fields
+    and defaults are `swarmd.core.params.ProtocolTiming`'s), and the planner's speed."""
 
-    arrival_tolerance_m: float = 1.0
-    measure_window_s: float = 1.0
-    commit_timeout_s: float = 30.0
-    reveal_timeout_s: float = 5.0
-    reveal_delay_s: float = 0.2  # after freezing, so our commitment reaches everyone first
-    decide_timeout_s: float = 5.0
-    fly_timeout_s: float = 300.0
-    retry_hold_s: float = 2.0
-    max_retries: int = 2
-    strike_limit: int = 3
     cruise_speed_m_s: float = 15.0  # the speed the planner sized the deadlines for
 
 
@@ -140,7 +131,7 @@ class Truth:
 
 def protocol_params(m: Manifest) -> ProtocolParams:
     """What the pure protocol core needs from the manifest."""
-    t = m.timing
+    timing = {f.name: getattr(m.timing, f.name) for f in fields(ProtocolTiming)}
     return ProtocolParams(
         mission_id=m.mission_id,
         drones=m.drones,
@@ -154,16 +145,7 @@ def protocol_params(m: Manifest) -> ProtocolParams:
         fault_budget=m.fault_budget,
         slack=m.slack,
         commit_reveal=m.commit_reveal,
-        arrival_tolerance_m=t.arrival_tolerance_m,
-        measure_window_s=t.measure_window_s,
-        commit_timeout_s=t.commit_timeout_s,
-        reveal_timeout_s=t.reveal_timeout_s,
-        reveal_delay_s=t.reveal_delay_s,
-        decide_timeout_s=t.decide_timeout_s,
-        fly_timeout_s=t.fly_timeout_s,
-        retry_hold_s=t.retry_hold_s,
-        max_retries=t.max_retries,
-        strike_limit=t.strike_limit,
+        **timing,
     )
 
 

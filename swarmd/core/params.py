@@ -2,7 +2,8 @@
 
 The core cannot import the manifest module (it pulls in file and crypto code), so
 `swarmd.mission.protocol_params` copies what the protocol needs into this plain
-dataclass. The fault-budget rule of DESIGN §4.5 lives here, once.
+dataclass. Two things live here once: the fault-budget rule of DESIGN §4.5, and the
+default deadlines (`ProtocolTiming`, which the manifest's `Timing` extends).
 """
 
 from __future__ import annotations
@@ -10,6 +11,27 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from swarmd.core.messages import DroneId
+
+
+@dataclass(frozen=True)
+class ProtocolTiming:
+    """The protocol's deadlines and tolerances, in mission seconds and metres, with
+    their defaults: the manifest's `timing` (`swarmd.mission.Timing`) less what only
+    the planner reads."""
+
+    arrival_tolerance_m: float = 1.0
+    measure_window_s: float = 1.0
+    commit_timeout_s: float = 30.0
+    reveal_timeout_s: float = 5.0
+    reveal_delay_s: float = 0.2  # after freezing, so our commitment reaches everyone first
+    decide_timeout_s: float = 5.0
+    fly_timeout_s: float = 300.0
+    retry_hold_s: float = 2.0
+    max_retries: int = 2
+    strike_limit: int = 3
+
+
+_DEFAULT = ProtocolTiming()
 
 
 @dataclass(frozen=True)
@@ -26,16 +48,16 @@ class ProtocolParams:
     fault_budget: int
     slack: int
     commit_reveal: bool
-    arrival_tolerance_m: float = 1.0
-    measure_window_s: float = 1.0
-    commit_timeout_s: float = 30.0
-    reveal_timeout_s: float = 5.0
-    reveal_delay_s: float = 0.2
-    decide_timeout_s: float = 5.0
-    fly_timeout_s: float = 300.0
-    retry_hold_s: float = 2.0
-    max_retries: int = 2
-    strike_limit: int = 3
+    arrival_tolerance_m: float = _DEFAULT.arrival_tolerance_m
+    measure_window_s: float = _DEFAULT.measure_window_s
+    commit_timeout_s: float = _DEFAULT.commit_timeout_s
+    reveal_timeout_s: float = _DEFAULT.reveal_timeout_s
+    reveal_delay_s: float = _DEFAULT.reveal_delay_s
+    decide_timeout_s: float = _DEFAULT.decide_timeout_s
+    fly_timeout_s: float = _DEFAULT.fly_timeout_s
+    retry_hold_s: float = _DEFAULT.retry_hold_s
+    max_retries: int = _DEFAULT.max_retries
+    strike_limit: int = _DEFAULT.strike_limit
 
     @property
     def steps(self) -> int:
