@@ -27,6 +27,8 @@ class Record:
 
 @dataclass(frozen=True)
 class Header(Record):
+    """The first line of every run's log: the schema version it is written in."""
+
     kind = "header"
     schema_version: int
 
@@ -46,12 +48,16 @@ class Start(Record):
 
 @dataclass(frozen=True)
 class Membership(Record):
+    """The set of live peers (by liveliness token) changed."""
+
     kind = "membership"
     alive: Ids
 
 
 @dataclass(frozen=True)
 class PhaseChanged(Record):
+    """The core is now at `step`, `attempt`, `phase` (a `Phase` value)."""
+
     kind = "phase"
     step: int
     attempt: int
@@ -60,6 +66,8 @@ class PhaseChanged(Record):
 
 @dataclass(frozen=True)
 class Fly(Record):
+    """We set off for `target_enu_m`, the point that serves `step`."""
+
     kind = "fly"
     step: int
     target_enu_m: Vector
@@ -67,6 +75,8 @@ class Fly(Record):
 
 @dataclass(frozen=True)
 class Revealed(Record):
+    """Our position went out: where a step's consensus latency starts."""
+
     kind = "revealed"
     step: int
     attempt: int
@@ -89,6 +99,8 @@ class Decided(Record):
 
 @dataclass(frozen=True)
 class Abstained(Record):
+    """No decision from a solve; `reports` and `threshold` are what was solved."""
+
     kind = "abstained"
     step: int
     attempt: int
@@ -99,6 +111,8 @@ class Abstained(Record):
 
 @dataclass(frozen=True)
 class Withdrew(Record):
+    """We withdrew from `step`, `attempt` (no fix, say)."""
+
     kind = "withdrew"
     step: int
     attempt: int
@@ -126,6 +140,8 @@ class EvidenceWithheld(Record):
 
 @dataclass(frozen=True)
 class Aborted(Record):
+    """The mission ended at `step` without a decision."""
+
     kind = "aborted"
     step: int
     reason: str
@@ -133,6 +149,8 @@ class Aborted(Record):
 
 @dataclass(frozen=True)
 class Finished(Record):
+    """The mission ended at its last waypoint."""
+
     kind = "finished"
     waypoint_enu_m: Vector
 
