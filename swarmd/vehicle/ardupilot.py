@@ -63,6 +63,7 @@ from swarmd.vehicle.rf import Emitter
 
 Vector = tuple[float, ...]
 MAX_PENDING_FIXES = 64
+FIX_MAX_AGE_S = 1.0  # autopilot seconds
 
 
 @dataclass(frozen=True)
@@ -134,7 +135,7 @@ class ArduPilotVehicle:
         self._goal_cmd: tuple[float, float, float] | None = None  # lat, lon, relative alt
         self._arrived = True
         self._next_setpoint_s = -math.inf
-        self._fixes: list[Vector] = []
+        self._fixes: list[tuple[float, Vector]] = []  # (GPS time s, position)
         self._has_3d_fix: bool | None = None
         self._anchor: tuple[float, float] | None = None  # (mission s, autopilot s)
         self._drift_s: float | None = None
@@ -164,6 +165,7 @@ class ArduPilotVehicle:
         if self.link is None:
             return []
         wall = self.clock()
+        self._fixes.clear()  # those read outside a poll (preparing) are nobody's
         self.step(wall)
         self._track_clock(now_s)
         if self.prep.simgps is not None:
@@ -177,8 +179,13 @@ class ArduPilotVehicle:
             if self._near_goal():
                 self._arrived = True
                 out.append(ev.Arrived(now_s))
-        out.extend(ev.Fix(now_s, fix) for fix in self._fixes)
-        self._fixes.clear()
+        if self._fixes:
+            # A backlog (the loop did not poll for a while) holds old fixes: only the
+            # last FIX_MAX_AGE_S of the autopilot's time count as measurements now.
+            newest_s = self._fixes[-1][0]
+            fresh = [pos for t_s, pos in self._fixes if t_s >= newest_s - FIX_MAX_AGE_S]
+            out.extend(ev.Fix(now_s, pos) for pos in fresh)
+            self._fixes.clear()
         return out
 
     def sense_rf(self, emitter: Emitter, now_s: float) -> None:
@@ -343,10 +350,12 @@ class ArduPilotVehicle:
         if has_fix != self._has_3d_fix and self._has_3d_fix is not None:
             self.note(f"GPS {'3D fix' if has_fix else 'fix lost'} (fix_type {msg.fix_type})")
         self._has_3d_fix = has_fix
-        if not has_fix or len(self._fixes) >= MAX_PENDING_FIXES:
+        if not has_fix:
             return
+        if len(self._fixes) >= MAX_PENDING_FIXES:
+            del self._fixes[0]
         e, n, u = geodetic_to_enu(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, self.origin)
-        self._fixes.append((e, n, u) if self.spec.dim == 3 else (e, n))
+        self._fixes.append((msg.time_usec / 1e6, (e, n, u) if self.spec.dim == 3 else (e, n)))
 
     def _estimate_enu(self) -> Vector | None:
         return None if self.estimate is None else self.estimate.pos_enu_m

@@ -67,6 +67,7 @@ class Preparation:
         self._next_open_s = -math.inf
         self._next_try_s = -math.inf
         self._asked_at_s = -math.inf
+        self._armed_at_s = -math.inf
         self._texts: list[str] = []  # refusal reasons since the last command
         self._noted: dict[str, float] = {}
 
@@ -203,6 +204,7 @@ class Preparation:
         if not outcome.accepted:
             self._refused(outcome, wall)
             return
+        self._armed_at_s = wall
         # At once: ArduCopter disarms a copter that sits on the ground armed.
         self._submit("takeoff", mm.takeoff(self._target(), self.v.options.altitude_m), wall)
         self.stage, self.v.state = Stage.TAKEOFF, AutopilotState.ARMED
@@ -213,7 +215,9 @@ class Preparation:
             self.stage = Stage.CLIMB
             return
         self._refused(outcome, wall)
-        if not self.v.armed:
+        # A HEARTBEAT lags the arm's ack: only one sent since then can say "disarmed".
+        heard_since = wall - self._armed_at_s > 1.5 * self.v.timing.heartbeat_period_s
+        if not self.v.armed and heard_since:
             self.stage, self.v.state = Stage.ARM, AutopilotState.WAITING_EKF
 
     def on_disarmed(self) -> None:

@@ -67,6 +67,10 @@ class FakeConfig:
     params_per_step: int = 25  # how fast the parameter list streams out
     lose_param_every: int = 0  # drop every n-th PARAM_VALUE of a list (0: none)
     ekf_failsafe_s: float | None = None  # jammed this long in flight: LAND
+    refuse_takeoffs: int = 0  # refuse the first n NAV_TAKEOFFs
+    refused_modes: frozenset[int] = frozenset()  # DO_SET_MODE to these fails
+    autopilot: int = mm.AUTOPILOT_ARDUPILOTMEGA  # what the HEARTBEAT says it is
+    mav_type: int = 2  # MAV_TYPE_QUADROTOR
     seed: int = 7
 
 
@@ -115,6 +119,7 @@ class FakeArduCopter:
         self._next_heartbeat_s = 0.0
         self._param_queue: list[int] = []
         self._list_sent = 0
+        self._takeoffs_refused = 0
 
     # ---- faults on demand -------------------------------------------------------------------
 
@@ -228,7 +233,7 @@ class FakeArduCopter:
         return mm.RESULT_ACCEPTED
 
     def _mode_command(self, mode: int) -> int:
-        if mode not in KNOWN_MODES:
+        if mode not in KNOWN_MODES or mode in self.config.refused_modes:
             return mm.RESULT_FAILED
         if mode in (GUIDED, LOITER, RTL, BRAKE) and not self.has_position:
             self._text(4, f"Mode change to {mm.mode_name(mode)} failed: requires position")
@@ -251,6 +256,9 @@ class FakeArduCopter:
 
     def _takeoff(self, altitude_m: float) -> int:
         if not self.armed or self.mode != GUIDED or self.airborne:
+            return mm.RESULT_FAILED
+        if self._takeoffs_refused < self.config.refuse_takeoffs:
+            self._takeoffs_refused += 1
             return mm.RESULT_FAILED
         self.target = [self.pos[0], self.pos[1], altitude_m]
         self.armed_at_s = None  # taking off: no auto-disarm
@@ -372,7 +380,10 @@ class FakeArduCopter:
     def _heartbeat(self) -> Any:
         base_mode = mm.MODE_FLAG_CUSTOM_MODE_ENABLED | (mm.MODE_FLAG_SAFETY_ARMED * self.armed)
         status = 4 if self.armed else 3  # MAV_STATE_ACTIVE / STANDBY
-        return mavlink2.MAVLink_heartbeat_message(2, 3, base_mode, self.mode, status, 3)
+        c = self.config
+        return mavlink2.MAVLink_heartbeat_message(
+            c.mav_type, c.autopilot, base_mode, self.mode, status, 3
+        )
 
     def _stream(self, message_id: int) -> Any:
         boot_ms = int(self.now_s * 1000)
