@@ -161,5 +161,6 @@ def test_swarmd_refuses_bad_autopilot_flags(
 
 def test_a_kinematic_drone_does_not_load_pymavlink() -> None:
     code = "import sys, swarmd.cli, swarmd.vehicle; print('pymavlink' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    argv = [sys.executable, "-c", code]
+    out = subprocess.run(argv, check=False, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr
