@@ -44,9 +44,9 @@ from typing import Any
 from unittest import mock
 
 import swarmd.core.node as node_module
-from launcher.cli.sim import sim_summary
 from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
 from launcher.results.provenance import code_state, machine
+from launcher.results.report import sim_summary
 from launcher.simulation.simulator import SimConfig, simulate
 from swarmd.core.geometry import solve
 from swarmd.mission import StepPublic

@@ -7,14 +7,13 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 from rich.console import Console
 
 from adversary.behaviours import BEHAVIOURS
 from launcher.results import plot
-from launcher.results.report import DroneRecord, print_table, summarize
-from launcher.simulation.simulator import SimConfig, SimOutcome, simulate
+from launcher.results.report import print_table, sim_summary
+from launcher.simulation.simulator import SimConfig, simulate
 from swarmd.config import write_json_atomic
 from swarmd.errors import ConfigError
 from swarmd.mission import Clue, Manifest, Truth, load_clue, load_manifest, load_truth
@@ -74,32 +73,3 @@ def sim_config(args: argparse.Namespace, manifest: Manifest) -> SimConfig:
         loss=args.loss,
         seed=args.seed,
     )
-
-
-def sim_summary(outcome: SimOutcome, config: SimConfig, wall_s: float) -> dict[str, Any]:
-    records = [
-        DroneRecord(
-            d,
-            d in outcome.liars,
-            log.decisions,
-            log.exclusions,
-            log.aborted,
-            log.finished,
-            lost=d in outcome.departed,
-        )
-        for d, log in sorted(outcome.logs.items())
-    ]
-    extra = {
-        "mode": "sim",
-        "config": {
-            "zombies": config.zombies,
-            "strategy": config.strategy,
-            "from_step": config.from_step,
-            "loss": config.loss,
-            "seed": config.seed,
-        },
-        "messages": {"sent": outcome.messages_sent, "lost": outcome.messages_lost},
-        "sim_time_s": outcome.end_time_s,
-        "wall_time_s": wall_s,
-    }
-    return summarize(outcome.manifest, outcome.truth, records, outcome.rejections, extra)

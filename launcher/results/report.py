@@ -15,6 +15,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from launcher.simulation.simulator import SimConfig, SimOutcome
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
 from swarmd.mission import Manifest, Truth
@@ -71,6 +72,37 @@ def summarize(
         "rejections": dict(sorted(rejections.items())),
         **extra,
     }
+
+
+def sim_summary(outcome: SimOutcome, config: SimConfig, wall_s: float) -> dict[str, Any]:
+    """The summary.json document of a simulated mission: `summarize` of every drone's
+    log, plus the simulator's configuration, message counts and times."""
+    records = [
+        DroneRecord(
+            d,
+            d in outcome.liars,
+            log.decisions,
+            log.exclusions,
+            log.aborted,
+            log.finished,
+            lost=d in outcome.departed,
+        )
+        for d, log in sorted(outcome.logs.items())
+    ]
+    extra = {
+        "mode": "sim",
+        "config": {
+            "zombies": config.zombies,
+            "strategy": config.strategy,
+            "from_step": config.from_step,
+            "loss": config.loss,
+            "seed": config.seed,
+        },
+        "messages": {"sent": outcome.messages_sent, "lost": outcome.messages_lost},
+        "sim_time_s": outcome.end_time_s,
+        "wall_time_s": wall_s,
+    }
+    return summarize(outcome.manifest, outcome.truth, records, outcome.rejections, extra)
 
 
 def _step(step: int, manifest: Manifest, truth: Truth, honest: list[DroneRecord]) -> dict[str, Any]:

@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from launcher.cli.sim import sim_summary
 from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
+from launcher.results.report import sim_summary
 from launcher.simulation.simulator import DroneLog, SimConfig, simulate
 from launcher.study.campaign import (
     TAIL_MASS,

@@ -31,8 +31,8 @@ from hypothesis import strategies as st
 
 import swarmd.core.node as node_module
 from adversary.behaviours import LieView, Output, Send, Tangent
-from launcher.cli.sim import sim_summary
 from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
+from launcher.results.report import sim_summary
 from launcher.simulation.simulator import SimConfig, SimOutcome, Simulation
 from swarmd.core.geometry import SolveResult, solve
 from swarmd.core.messages import Decide, DroneId, Message
