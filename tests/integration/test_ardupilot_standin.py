@@ -92,7 +92,7 @@ def test_takeoff_goto_and_land_over_tcp(flight: Flight) -> None:
     events = flight.poll_until(arrived, "arrival")
     assert math.dist(flight.vehicle.position_enu_m, (60.0, 40.0)) <= 1.0
     got = flight.poll_until(lambda e: sum(isinstance(x, ev.Fix) for x in e) >= 10, "fixes")
-    assert all(math.dist(f.pos_enu_m, (60.0, 40.0)) < 2.0 for f in got)
+    assert all(math.dist(f.pos_enu_m, (60.0, 40.0)) < 2.0 for f in got if isinstance(f, ev.Fix))
     assert any(isinstance(e, ev.Fix) for e in events)
     flight.vehicle.finish()
     assert flight.copter().mode == LAND
