@@ -25,7 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarmd.core.geometry import (
-    BoolArray,
     FloatArray,
     IntArray,
     fit_least_squares,
@@ -212,11 +211,6 @@ def all_candidates(
         shifted_candidates(honest_m, neighbour_subsets(honest_m, dim + 1, rng), centre, shift_m)
     )
     return Candidates.join(parts)
-
-
-def caught_mask(honest_m: FloatArray, fake: FakeSphere, band_m: float) -> BoolArray:
-    mask = support_mask(honest_m, fake.centre[None], np.array([fake.radius]), band_m)
-    return np.asarray(mask[0])
 
 
 def _circumcircles(tri: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:

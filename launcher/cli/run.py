@@ -217,11 +217,9 @@ def run_summary(manifest: Manifest, truth: Truth, watch: Watch, wall_s: float) -
     """summary.json: `launcher.results.report.summarize` plus the processes and timings."""
     assert watch.swarm is not None
     records, rejections = [], Counter[str]()
-    lost_ids: list[int] = []
     for drone, child in sorted(watch.swarm.drones.items()):
         log = watch.tails[drone].log
         lost = _lost(child, log, frozen=drone in watch.frozen)
-        lost_ids += [int(drone)] if lost else []
         log.drone = drone  # a log that never got its first line still names its drone
         records.append(log.record(liar=drone in watch.spec.zombies, lost=lost))
         rejections.update(log.rejections)

@@ -15,8 +15,6 @@ from typing import Protocol
 
 from swarmd.errors import SwarmError
 
-EXIT_OK = 0
-EXIT_FAILED = 1
 EXIT_USAGE = 2
 
 # name -> (module, one-line help). A module is imported only when its command runs.

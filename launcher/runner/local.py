@@ -138,9 +138,6 @@ class Supervisor:
         self.children.append(child)
         return child
 
-    def running(self) -> list[Child]:
-        return [c for c in self.children if c.returncode is None]
-
     def stop(self, children: list[Child]) -> None:
         """SIGTERM (and SIGCONT) each group, SIGKILL what is left after the grace, reap."""
         live = [c for c in children if c.returncode is None]

@@ -4,7 +4,7 @@ geoswarm/<mission>/s/<step>/<phase>/<drone>   protocol messages (signed envelope
 geoswarm/<mission>/alive/<drone>              liveliness token (membership)
 geoswarm/<mission>/telemetry/<drone>          position and phase, for ground tools
 geoswarm/<mission>/env/gnss/<emitter>         simulated RF environment (jammers, spoofers)
-geoswarm/<mission>/ctl/<command>              launcher control, signed by the authority
+geoswarm/<mission>/ctl/<command>              control signals (the fan-in benchmark's "go")
 geoswarm/<mission>/adv/<channel>              colluding zombies' private channel
 """
 
@@ -59,10 +59,6 @@ def drone_of_alive_key(key: str) -> DroneId | None:
 
 def telemetry(mission: str, drone: DroneId) -> str:
     return f"{ROOT}/{mission}/telemetry/{int(drone)}"
-
-
-def all_telemetry(mission: str) -> str:
-    return f"{ROOT}/{mission}/telemetry/*"
 
 
 def gnss_emitter(mission: str, emitter: str) -> str:
