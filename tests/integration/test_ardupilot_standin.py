@@ -7,8 +7,11 @@ every wait polls against a generous deadline.
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import signal
+import subprocess
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -18,14 +21,15 @@ import pytest
 from swarmd.cli import main
 from swarmd.core import events as ev
 from swarmd.errors import VehicleError
-from swarmd.mission import Origin
+from swarmd.geodesy import enu_to_geodetic
+from swarmd.mission import Origin, load_manifest
 from swarmd.vehicle.ardupilot import ArduPilotVehicle
 from swarmd.vehicle.autopilot import AutopilotOptions, AutopilotState
 from swarmd.vehicle.base import VehicleEvent, VehicleSpec
 from swarmd.vehicle.rf import Emitter
 from tests.fakes.arducopter import LAND, RTL, FakeArduCopter, FakeConfig
 from tests.fakes.arducopter_tcp import StandinServer
-from tests.integration.conftest import free_port
+from tests.integration.conftest import Processes, free_port
 
 SPEEDUP = 10.0
 DEADLINE_S = 30.0  # wall: generous on a loaded two-core machine
@@ -185,3 +189,43 @@ def test_swarmd_names_the_arming_refusal_and_exits_2(
     err = capsys.readouterr().err.splitlines()
     assert err[-1].startswith("swarmd: error: vehicle not ready after 3 s (waiting_ekf")
     assert "arm: FAILED (PreArm: Need Position Estimate)" in err[-1]
+
+
+# ---- a whole mission ---------------------------------------------------------------------
+
+
+@pytest.mark.integration
+def test_five_drones_fly_a_mission_on_five_standin_autopilots(
+    procs: Processes, mission: Path
+) -> None:
+    manifest = load_manifest(mission / "manifest.json")
+    home = enu_to_geodetic(manifest.launch_enu_m, manifest.origin)  # all start at A
+    config = FakeConfig(ekf_ready_s=20.0, speed_m_s=manifest.timing.cruise_speed_m_s, home=home)
+    port = free_port()
+    with contextlib.ExitStack() as stack:
+        servers = [stack.enter_context(StandinServer(config, speedup=SPEEDUP)) for _ in range(5)]
+        procs.router("router", port)
+        drones = [
+            procs.swarmd(
+                mission, i, port, "--time-scale", str(SPEEDUP),
+                "--vehicle", "ardupilot", "--mavlink", servers[i].url,
+            )
+            for i in range(5)
+        ]  # fmt: skip
+        for i, proc in enumerate(drones):
+            try:
+                code = proc.wait(timeout=300)
+            except subprocess.TimeoutExpired:
+                pytest.fail(f"drone {i} still running after 300 s")
+            assert code == 0, procs.output(f"drone-{i}")
+        copters = [s.copter for s in servers]
+    truth = json.loads((mission / "truth.json").read_text())["waypoints_enu_m"]
+    for i, copter in enumerate(copters):
+        assert copter is not None and copter.record.modes[-1][1] == "LAND"
+        assert len(copter.record.setpoints) >= 2  # it flew the steps' legs
+        records = [json.loads(line) for line in (procs.workdir / f"drone-{i}.jsonl").open()]
+        decided = [r for r in records if r["event"] == "decided"]
+        assert sorted(r["step"] for r in decided) == [0, 1]
+        for r in decided:
+            assert math.dist(r["waypoint_enu_m"], truth[r["step"]]) < manifest.error_bound_m
+        assert "airborne at" in procs.output(f"drone-{i}")
