@@ -305,8 +305,8 @@ class Preparation:
         mode = END_MODES[v.options.on_finish]
         v.clear_goal()
         self.stage = Stage.ENDING
-        if not self._end_in(mode) and mode != mm.LAND:
-            v.note("on-finish falls back to LAND")
+        if not self._end_in(mode) and mode != mm.LAND and v.fault is None:
+            v.note("on-finish falls back to LAND")  # not over a silent link: twice the wait
             self._end_in(mm.LAND)
 
     def _pilot(self) -> bool:
