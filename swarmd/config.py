@@ -69,13 +69,19 @@ def load_file(cls: type[T], path: Path) -> T:
 
 
 def write_json_atomic(path: Path, data: object, *, mode: int = 0o644) -> None:
-    """Write JSON to `path` via a temporary file and rename, so it is never half-written."""
+    """Write `data` as JSON (no NaN or infinity) to `path` with `write_bytes_atomic`."""
+    text = json.dumps(data, indent=1, allow_nan=False) + "\n"
+    write_bytes_atomic(path, text.encode("utf-8"), mode=mode)
+
+
+def write_bytes_atomic(path: Path, data: bytes, *, mode: int = 0o644) -> None:
+    """Write `data` to a temporary file beside `path`, then rename it into place, so that
+    a reader never sees a half-written file (creates the directory if need be)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as out:
-            json.dump(data, out, indent=1, allow_nan=False)
-            out.write("\n")
+        with os.fdopen(fd, "wb") as out:
+            out.write(data)
             out.flush()
             os.fsync(out.fileno())
         os.chmod(tmp, mode)

@@ -14,6 +14,7 @@ Decisions are stars, black-edged when within the error bound and red when not.
 
 from __future__ import annotations
 
+import io
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,7 @@ from matplotlib.patches import Circle
 
 from launcher.results.logs import DroneLog
 from launcher.simulation.simulator import SimOutcome
+from swarmd.config import write_bytes_atomic
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
 from swarmd.mission import Manifest, Truth
@@ -127,7 +129,7 @@ def from_logs(
 
 
 def render(plot: MissionPlot, path: Path) -> Path:
-    """Draw `plot` to the PNG file `path` (its directory must exist)."""
+    """Draw `plot` to the PNG file `path`, atomically."""
     panels = [(0, 1, "east (m)", "north (m)")]
     if plot.dim == 3:
         panels.append((0, 2, "east (m)", "up (m)"))
@@ -141,7 +143,9 @@ def render(plot: MissionPlot, path: Path) -> Path:
         ax.grid(alpha=0.3)
     fig.axes[0].legend(loc="best", fontsize="small")
     fig.suptitle(plot.title)
-    fig.savefig(path)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    write_bytes_atomic(path, buffer.getvalue())
     return path
 
 

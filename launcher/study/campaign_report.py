@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import csv
 import io
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from launcher.study.campaign import Attack, Criterion, FloatArray, IntArray
-from swarmd.config import write_json_atomic
+from swarmd.config import write_bytes_atomic, write_json_atomic
 
 CSV_COLUMNS = (
     "source",
@@ -128,22 +126,6 @@ def write_json(series: Sequence[Series], parameters: Mapping[str, Any], path: Pa
     write_json_atomic(
         path, {"study": "campaign", "parameters": dict(parameters), "rows": table_rows(series)}
     )
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write `data` to a temporary file beside `path`, then rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as out:
-            out.write(data)
-            out.flush()
-            os.fsync(out.fileno())
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
 
 
 def plot_campaign(series: Sequence[Series], path: Path, *, title: str) -> None:
