@@ -33,6 +33,7 @@ from tests.integration.conftest import (
 
 EXIT_BOUND_S = 10.0  # a signalled drone must be gone (process and token) within this
 LEASE_BOUND_S = 5.0  # a frozen drone's token must go within this (lease is 1 s)
+OUTAGE_S = 1.0  # how long the router stays down mid-mission: longer than the 1 s lease
 
 
 def mission_id(mission: Path) -> str:
@@ -54,24 +55,37 @@ def test_our_flags_fill_only_what_the_config_file_leaves_unset(tmp_path: Path) -
     assert json.loads(plain.get_json("scouting/multicast/enabled")) is False
 
 
+# The threads are listed once the session has carried a sample to itself and the
+# threads the test expects (argv[1]) are up: the runtime is then serving I/O.
 THREADS_OF_A_SESSION = """
-import json, os, time
+import json, os, sys, time
 from swarmd.transport.zenoh_bus import zenoh_config
 import zenoh
+def names():
+    tasks = os.listdir("/proc/self/task")
+    return sorted(open(f"/proc/self/task/{t}/comm").read().strip() for t in tasks)
+expected = set(json.loads(sys.argv[1]))
 session = zenoh.open(zenoh_config("peer", multicast=False))
-time.sleep(0.3)
-tasks = os.listdir("/proc/self/task")
-print(json.dumps(sorted(open(f"/proc/self/task/{t}/comm").read().strip() for t in tasks)))
+got = []
+subscriber = session.declare_subscriber("geoswarm/threads/probe", got.append)
+deadline = time.monotonic() + 30.0
+while not (got and expected <= set(names())):
+    if time.monotonic() > deadline:
+        sys.exit(f"after 30 s: samples {len(got)}, threads {names()}")
+    session.put("geoswarm/threads/probe", b"probe")
+    time.sleep(0.01)
+print(json.dumps(names()))
+subscriber.undeclare()
 session.close()
 """
 
 
-def _zenoh_threads(runtime: str | None) -> list[str]:
+def _zenoh_threads(runtime: str | None, expected: set[str]) -> list[str]:
     env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
     if runtime is not None:
         env["ZENOH_RUNTIME"] = runtime
     out = subprocess.run(
-        [sys.executable, "-c", THREADS_OF_A_SESSION],
+        [sys.executable, "-c", THREADS_OF_A_SESSION, json.dumps(sorted(expected))],
         check=False,
         env=env,
         capture_output=True,
@@ -84,8 +98,9 @@ def _zenoh_threads(runtime: str | None) -> list[str]:
 
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
 def test_a_session_runs_zenoh_on_one_thread_unless_the_environment_says_otherwise() -> None:
-    assert _zenoh_threads(None) == ["app-0"]  # rx, tx, net and acc handed over to app
-    own = _zenoh_threads("(app: (worker_threads: 2))")
+    # rx, tx, net and acc handed over to app:
+    assert _zenoh_threads(None, {"app-0"}) == ["app-0"]
+    own = _zenoh_threads("(app: (worker_threads: 2))", {"app-0", "app-1", "net-0"})
     assert {"app-0", "app-1", "net-0"} <= set(own)  # net: not handed over this time
 
 
@@ -177,13 +192,13 @@ def test_quiet_samples_are_queued_without_waking_the_loop(
     sender, receiver = observers.open(mid, 0, port), observers.open(mid, 1, port)
     wait_until(lambda: {0, 1} <= receiver.alive(), STARTUP_S, "both tokens")
     assert_flows(sender, receiver, mid, b"warm-up")
-    time.sleep(1.0)  # the warm-up's last copies are in
+    fence(sender, receiver, mid)  # the warm-up's last copies are in
     receiver.wait(0.0)  # and no longer signalled
     receiver.drain()
     left = keys.message(mid, 0, MessageKind.DECIDE, DroneId(0))
     receiver.quiet((keys.phase_prefix(mid, 0, MessageKind.DECIDE),))
     sender.publish(left, b"held")
-    time.sleep(1.0)  # long enough for it to arrive
+    wait_until(lambda: (left, b"held") in list(receiver.queue), 30.0, "the held sample")
     started = time.monotonic()
     receiver.wait(2.0)  # not woken by it: the full timeout passes
     assert time.monotonic() - started >= 1.9
@@ -201,6 +216,14 @@ def assert_flows(sender: ZenohBus, receiver: ZenohBus, mid: str, payload: bytes)
         return (key, payload) in receiver.drain()
 
     wait_until(arrived, 30.0, f"{payload!r} to arrive")
+
+
+def fence(sender: ZenohBus, receiver: ZenohBus, mid: str) -> None:
+    """Return once everything `sender` published before is in `receiver`'s queue: a
+    sample on the same key arrives after those (one session, one route, in order)."""
+    key = keys.message(mid, 0, MessageKind.COMMIT, DroneId(0))
+    sender.publish(key, b"fence")
+    wait_until(lambda: (key, b"fence") in list(receiver.queue), 30.0, "the fence")
 
 
 # ---- a real mission ------------------------------------------------------------------------
@@ -245,9 +268,13 @@ def test_zenoh_is_imported_only_by_the_bus() -> None:
 
 
 @pytest.mark.integration
-def test_a_router_restart_mid_mission_loses_nothing(procs: Processes, mission: Path) -> None:
+def test_a_router_restart_mid_mission_loses_nothing(
+    procs: Processes, observers: Observers, mission: Path
+) -> None:
     port = free_port()
     router = procs.router("router", port)
+    # A client of the same router on a mission of its own: the drones never see it.
+    probe = observers.open("outage-probe", 0, port)
     drones = [procs.swarmd(mission, i, port, "--time-scale", "5") for i in range(5)]
     log0 = procs.workdir / "drone-0.jsonl"
 
@@ -257,7 +284,9 @@ def test_a_router_restart_mid_mission_loses_nothing(procs: Processes, mission: P
     wait_until(measuring, 240.0, "drone 0 to reach its first point")
     router.kill()
     router.wait(timeout=30)
-    time.sleep(1.0)  # a real outage, longer than the lease: the clients lose their link
+    wait_until(lambda: not probe.connected, 10.0, "the clients to lose their link")
+    # The outage itself, not a wait: the swarm flies for longer than a lease unlinked.
+    time.sleep(OUTAGE_S)
     procs.router("router-2", port)
     for i, proc in enumerate(drones):
         try:
