@@ -33,8 +33,9 @@ from swarmd.core.messages import (
     envelope_digest,
     pack_seen,
 )
-from swarmd.core.node import TRANSITIONS, IllegalTransitionError, Node, Phase
+from swarmd.core.node import IllegalTransitionError, Node, Phase, PollNotSettledError
 from swarmd.core.params import ProtocolParams
+from swarmd.core.phases import TRANSITIONS, Trigger
 from swarmd.core.reasons import Reason
 from swarmd.crypto import Signer
 
@@ -247,17 +248,137 @@ def test_the_last_step_finishes_and_then_ignores_everything() -> None:
     assert node.next_deadline() is None
 
 
-def test_terminal_phases_have_no_exits_and_the_guard_raises() -> None:
-    assert TRANSITIONS[Phase.DONE] == frozenset() and TRANSITIONS[Phase.ABORTED] == frozenset()
-    assert all(
-        Phase.ABORTED in TRANSITIONS[p] for p in Phase if p not in (Phase.DONE, Phase.ABORTED)
-    )
+def test_a_trigger_the_table_does_not_list_raises_and_changes_nothing() -> None:
     node = make_node()
-    with pytest.raises(IllegalTransitionError, match="fly -> decide"):
-        node._go(Phase.DECIDE, 1.0)  # the guard itself: FLY may not jump to DECIDE
-    node.phase = Phase.DONE
-    with pytest.raises(IllegalTransitionError):
-        node._go(Phase.FLY, 1.0)
+    with pytest.raises(IllegalTransitionError, match="fly has no transition on solved") as err:
+        node._fire(Trigger.SOLVED, 1.0)  # our bug: FLY has nothing to have solved
+    assert (err.value.phase, err.value.trigger, err.value.step) == (Phase.FLY, Trigger.SOLVED, 0)
+    assert phase(node) is Phase.FLY and node.phase_since == 0.0
+    finished = make_node(directions=DIRECTIONS[:1], m_stars=(2,))
+    finished.handle_all([rx(1.0, decide(1)), rx(1.1, decide(2))])
+    assert phase(finished) is Phase.DONE
+    for trigger in Trigger:
+        with pytest.raises(IllegalTransitionError):
+            finished._fire(trigger, 2.0)
+
+
+def test_every_entry_of_the_table_is_reached(monkeypatch: pytest.MonkeyPatch) -> None:
+    fired: set[tuple[Phase, Trigger]] = set()
+    fire = Node._fire
+
+    def recording(node: Node, trigger: Trigger, now: float, **kwargs: Any) -> None:
+        fired.add((node.phase, trigger))
+        fire(node, trigger, now, **kwargs)
+
+    monkeypatch.setattr(Node, "_fire", recording)
+    for scenario in SCENARIOS:
+        scenario()
+    assert sorted(set(TRANSITIONS) - fired, key=str) == []
+    assert fired <= set(TRANSITIONS)
+
+
+def test_a_poll_that_never_settles_raises() -> None:
+    # With zero-length deadlines every phase is due the moment it begins, so a drone
+    # without fixes would withdraw, abstain and retry for ever within one `now`.
+    zero = {name: 0.0 for name in ("measure_window_s", "commit_timeout_s", "reveal_timeout_s")}
+    node = make_node(**zero, decide_timeout_s=0.0, retry_hold_s=0.0, max_retries=10**6)
+    with pytest.raises(PollNotSettledError, match="still firing after 16 passes"):
+        node.handle(ev.Arrived(1.0))
+
+
+# ---- scenarios that reach every entry of the table (see the test above) ------------------------
+
+
+def reach_decide(**overrides: Any) -> Node:
+    """A node in DECIDE after NO_SOLUTION: three reports, T = 4."""
+    node = make_node(**overrides)
+    at = commit_round(node)
+    node.handle(ev.Tick(at + PARAMS.reveal_delay_s))  # REVEAL_DUE: ours goes out
+    node.handle_all([rx(at + 1, reveal(1)), rx(at + 1, reveal(2))])
+    node.handle(ev.Tick(node.next_deadline() or math.inf))  # REVEAL_DEADLINE
+    assert phase(node) is Phase.DECIDE and len(node.round.reveals) == 3
+    return node
+
+
+def reach(target: Phase, **overrides: Any) -> Node:
+    """A node at step 0 in `target`, with no decision of its own yet."""
+    if target is Phase.DECIDE:
+        return reach_decide(**overrides)
+    if target is Phase.HOLD:
+        node = reach_decide(**overrides)
+        node.handle(ev.Tick(node.next_deadline() or math.inf))  # DECIDE_DEADLINE
+        return node
+    node = make_node(**overrides)
+    if target is not Phase.FLY:
+        node.handle(ev.Arrived(1.0))
+    if target in (Phase.COMMIT, Phase.REVEAL):
+        node.handle(ev.Fix(1.5, point(ME)))
+        node.handle(ev.Tick(1.0 + PARAMS.measure_window_s))
+    if target is Phase.REVEAL:
+        node.handle_all([rx(3.0, commit(peer)) for peer in PEERS])
+    assert phase(node) is target
+    return node
+
+
+def scenario_adopting_in_every_phase() -> None:
+    one_step = {"directions": DIRECTIONS[:1], "m_stars": (2,)}
+    for target in (Phase.FLY, Phase.MEASURE, Phase.COMMIT, Phase.REVEAL, Phase.DECIDE):
+        for overrides in ({}, one_step):  # ADOPTED, then LAST_STEP
+            node = reach(target, **overrides)
+            node.handle_all([rx(50.0, decide(1)), rx(50.0, decide(2))])
+            assert phase(node) is (Phase.DONE if overrides else Phase.FLY)
+    for overrides in ({}, one_step):
+        node = reach(Phase.HOLD, **overrides)
+        node.handle_all([rx(90.0, decide(1)), rx(90.0, decide(2))])
+        assert phase(node) is (Phase.DONE if overrides else Phase.FLY)
+
+
+def scenario_a_clean_step_and_the_last_one() -> None:
+    # START, ARRIVED, MEASURED, COMMITS_IN, REVEAL_DUE, REVEALS_IN, SOLVED, LAST_STEP
+    node = make_node()
+    for step, at in ((0, 10.0), (1, 100.0)):
+        measure(node, at)
+        node.handle_all([rx(at + 2, commit(peer, step=step)) for peer in PEERS])
+        node.handle(ev.Tick(at + 2 + PARAMS.reveal_delay_s))
+        node.handle_all([rx(at + 3, reveal(peer, step=step)) for peer in PEERS])
+    assert phase(node) is Phase.DONE
+
+
+def scenario_withdrawals_and_deadlines() -> None:
+    late = make_node()  # LATE: the commit set froze while we measured
+    late.handle(ev.Arrived(1.0))
+    late.handle_all([rx(1.1, commit(1)), rx(1.2, reveal(1)), ev.Fix(1.3, point(ME))])
+    late.handle(ev.Tick(1.0 + PARAMS.measure_window_s))
+    assert late.round.withdrawn == {ME}
+    no_fix = reach(Phase.MEASURE)  # NO_FIX, COMMIT_DEADLINE, then too few reports
+    no_fix.handle(ev.Tick(1.0 + PARAMS.measure_window_s))
+    no_fix.handle(ev.Tick(no_fix.next_deadline() or math.inf))  # nobody commits, nor do we
+    assert phase(no_fix) is Phase.DECIDE and no_fix.solved_with[0] == ()
+    away = make_node(max_retries=1)  # FLY_DEADLINE ... HOLD_OVER_AWAY ... RETRIES_SPENT
+    away.handle(ev.Tick(PARAMS.fly_timeout_s))
+    while phase(away) is not Phase.ABORTED:
+        away.handle(ev.Tick(away.next_deadline() or math.inf))
+    assert away.attempt == 1 and not away.arrived
+
+
+def scenario_first_reveal_hold_over_and_plain_broadcast() -> None:
+    node = reach(Phase.COMMIT)  # FIRST_REVEAL
+    node.handle_all([rx(3.0, commit(1)), rx(3.1, reveal(1))])
+    assert phase(node) is Phase.REVEAL
+    node = reach(Phase.HOLD)  # HOLD_OVER: at the point, so measure again
+    node.handle(ev.Tick(node.next_deadline() or math.inf))
+    assert phase(node) is Phase.MEASURE and node.attempt == 1
+    plain = make_node(commit_reveal=False)  # PLAIN_BROADCAST
+    measure(plain, 1.0)
+    assert phase(plain) is Phase.REVEAL and plain.round.revealed
+
+
+SCENARIOS = (
+    scenario_adopting_in_every_phase,
+    scenario_a_clean_step_and_the_last_one,
+    scenario_withdrawals_and_deadlines,
+    scenario_first_reveal_hold_over_and_plain_broadcast,
+)
 
 
 # ---- commit-reveal -----------------------------------------------------------------------------
