@@ -43,6 +43,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from math import inf
 
 import msgpack
 import numpy as np
@@ -101,7 +102,7 @@ class DaemonConfig:
     time_scale: float = 1.0
     start_wait_s: float = 30.0  # wall
     linger_s: float = 1.0  # wall
-    telemetry_period_s: float = 0.25  # wall
+    telemetry_period_s: float | None = 0.25  # wall; None: no telemetry (the simulator)
 
 
 @dataclass(frozen=True)
@@ -134,10 +135,11 @@ class Daemon:
         outgoing: OutgoingHook | None = None,
         clock: Callable[[], float] = time.monotonic,
         rng: Randomness | None = None,
+        on_action: Callable[[ev.Action, float], None] | None = None,
     ) -> None:
         self.manifest, self.bus, self.vehicle, self.log = manifest, bus, vehicle, log
         self.config = config or DaemonConfig()
-        self.outgoing, self.clock = outgoing, clock
+        self.outgoing, self.clock, self.on_action = outgoing, clock, on_action
         self.me = DroneId(clue.drone_id)
         self.mission = manifest.mission_id
         offsets = tuple(step.offset_enu_m for step in clue.steps)
@@ -209,7 +211,10 @@ class Daemon:
         now = self.mission_time(wall)
         self._check_membership(now)
         for event in self.vehicle.poll(now):
-            self._feed(event)
+            # The core reads fixes only while measuring: outside that, one would cost a
+            # pass over its phase conditions and change nothing.
+            if not isinstance(event, ev.Fix) or self.node.phase is Phase.MEASURE:
+                self._feed(event)
         self._receive_all(self.bus.drain(), now)
         self._check_left_decides(now)
         self._fire_timers(now)
@@ -226,14 +231,20 @@ class Daemon:
         if self.t0 is None or self.status is not None:
             return MAX_WAIT_S
         now = self.mission_time(wall)
-        due = [now + self.vehicle.poll_interval_s] if self.node.phase in _VEHICLE_PHASES else []
+        wait = (self.next_due_s(now) - now) / self.config.time_scale
+        return max(0.0, min(wait, self._next_telemetry - wall, MAX_WAIT_S))
+
+    def next_due_s(self, now: float) -> float:
+        """The mission time of the next thing a turn would act on, short of a sample
+        arriving (inf: nothing): the core's deadline, a hook's timer, or the vehicle's
+        next event while the core wants it (flying or measuring)."""
+        due = now + self.vehicle.poll_interval_s if self.node.phase in _VEHICLE_PHASES else inf
         deadline = self.node.next_deadline()
         if deadline is not None:
-            due.append(deadline)
+            due = min(due, deadline)
         if self._timers:
-            due.append(self._timers[0].due_s)
-        wait = (min(due, default=float("inf")) - now) / self.config.time_scale
-        return max(0.0, min(wait, self._next_telemetry - wall, MAX_WAIT_S))
+            due = min(due, self._timers[0].due_s)
+        return due
 
     @property
     def rejections(self) -> Counter[str]:
@@ -405,6 +416,8 @@ class Daemon:
 
     def _apply(self, actions: list[ev.Action], now: float) -> None:
         for action in actions:
+            if self.on_action is not None:
+                self.on_action(action, now)
             if isinstance(action, ev.Publish):
                 self._publish(action.message, now)
             elif isinstance(action, ev.FlyTo):
@@ -464,11 +477,12 @@ class Daemon:
 
     def _post(self, post: Post) -> None:
         if isinstance(post.payload, bytes):  # a frame, verbatim (a replay, say)
-            self.bus.publish(post.key or self._key_of(post.payload), post.payload)
+            self.bus.publish(post.key or self._key_of(post.payload), post.payload, post.to)
             return
         h = post.payload.header
         key = post.key or keys.message(self.mission, h.step, kind_of(post.payload), h.sender)
-        self.bus.publish(key, codec.frame(codec.encode(post.payload, self.signer), self.macs))
+        frame = codec.frame(codec.encode(post.payload, self.signer), self.macs)
+        self.bus.publish(key, frame, post.to)
         if isinstance(post.payload, Reveal):
             now = self.mission_time(self.clock())
             self.log.write(eventlog.Revealed(h.step, h.attempt), now)
@@ -481,9 +495,10 @@ class Daemon:
         return keys.message(self.mission, m.header.step, kind_of(m), m.header.sender)
 
     def _telemetry(self, wall: float, now: float) -> None:
-        if wall < self._next_telemetry:
+        period = self.config.telemetry_period_s
+        if period is None or wall < self._next_telemetry:
             return
-        self._next_telemetry = wall + self.config.telemetry_period_s
+        self._next_telemetry = wall + period
         report = {
             "drone": int(self.me),
             "step": self.node.step,

@@ -21,7 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from swarmd.core.messages import Message
+from swarmd.core.messages import DroneId, Message
 from swarmd.core.node import Node
 
 
@@ -34,12 +34,14 @@ class Post:
     published verbatim (a recorded or forged envelope) on `key`, or when `key` is None
     on the key its header names if it decodes, else `keys.raw_message` for the
     current step. `key` may also name any other key expression, e.g. the coalition's
-    private channel `keys.adversary(mission, channel)`.
+    private channel `keys.adversary(mission, channel)`. `to` asks for one recipient
+    alone, which only the simulator's in-memory network can do (`Bus.publish`).
     """
 
     payload: Message | bytes
     delay_s: float = 0.0
     key: str | None = None
+    to: DroneId | None = None
 
 
 @dataclass(frozen=True)

@@ -1,17 +1,28 @@
-"""The in-process swarm simulator: n real protocol cores on a virtual clock.
+"""The in-process swarm simulator: n real drone shells on one virtual clock.
 
-Every drone is a `swarmd.core.node.Node` (the daemon's core, unchanged) whose
-messages are signed and strictly decoded by `swarmd.codec` and carried by the seeded
-lossy `MemoryBus`. Zombies run the same core behind an `adversary.behaviours`
-transform. Vehicles are a stand-in: straight flight at the manifest's cruise speed, and GNSS fixes
-with a per-measurement bias of σ per axis plus small white noise.
+Every drone is a `swarmd.daemon.Daemon`, the shell a `swarmd` process runs, with its
+intake policy, ordering, MAC-framed authentication and protocol core unchanged. Only
+what is outside the process is simulated:
 
-The loop pops the earliest of: a message delivery, a vehicle arrival or fix, a liar's
-wake-up, a node deadline. Nothing sleeps, so a 10-step mission runs in about a second.
+- the network: `swarmd.transport.memory.MemoryNetwork`, seeded, lossy and
+  reordering, one `Bus` endpoint per drone;
+- the clock: one `VirtualClock` that every daemon reads as its wall clock, at a time
+  scale of 1, so wall and mission seconds coincide;
+- the vehicle: `launcher.simulation.vehicle.StraightLineVehicle`.
+
+Zombies are daemons with an outgoing hook (`launcher.simulation.liars`) around the
+same `adversary.behaviours` a zombie process uses.
+
+The loop lands the earliest network delivery or turns the daemon whose next thing
+falls due (`Daemon.next_due_s`), whichever comes first. A turn is `Daemon.turn`, the
+same non-blocking pass the process loop makes; a delivery turns its recipient at
+once unless its key was quieted, as a Zenoh sample would end the daemon's wait.
+Nothing sleeps, so a 10-step mission of 21 drones runs in about a second.
 """
 
 from __future__ import annotations
 
+import functools
 import heapq
 import itertools
 from collections import Counter
@@ -19,19 +30,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from adversary.behaviours import BEHAVIOURS, Behaviour, Coalition, LieView, Send, Wake
-from swarmd import codec
+from adversary.behaviours import BEHAVIOURS, Behaviour, Coalition, LieView
+from launcher.simulation.liars import SimulatedLiar
+from launcher.simulation.vehicle import StraightLineVehicle
 from swarmd.core import events as ev
-from swarmd.core.messages import DroneId, Evidence, Message
-from swarmd.core.node import Node, Phase
-from swarmd.crypto import Signer
-from swarmd.errors import PeerMisbehaved
+from swarmd.core.messages import DroneId
+from swarmd.daemon import Daemon, DaemonConfig
+from swarmd.eventlog import EventLog
 from swarmd.mission import Clue, Manifest, Truth, protocol_params
-from swarmd.transport.memory import LinkModel, MemoryBus
+from swarmd.transport.memory import LinkModel, MemoryNetwork
 
-FIX_PERIOD_S = 0.2
-WHITE_NOISE_FRACTION = 0.25  # white fix noise, as a fraction of σ
 TIME_LIMIT_S = 50_000.0
+# The shells' own timing: the mission starts at once (every endpoint is alive from the
+# first turn), a finished drone exits on its next turn, and nobody sends telemetry.
+SHELL_CONFIG = DaemonConfig(time_scale=1.0, start_wait_s=0.0, linger_s=0.0, telemetry_period_s=None)
 
 
 @dataclass(frozen=True)
@@ -75,8 +87,18 @@ class SimOutcome:
     departed: frozenset[DroneId] = frozenset()
 
 
+@dataclass
+class VirtualClock:
+    """The simulation's one clock, read by every daemon as its wall clock."""
+
+    now: float = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
 class Simulation:
-    """One mission, n cores, one virtual clock."""
+    """One mission: n daemons, one network, one virtual clock."""
 
     def __init__(
         self, manifest: Manifest, clues: list[Clue], truth: Truth, config: SimConfig
@@ -88,257 +110,180 @@ class Simulation:
         chosen = self.rng.choice(len(ids), size=min(config.zombies, len(ids)), replace=False)
         scheduled = {drone for _, drone in config.zombies_at}
         self.liars = frozenset(ids[int(i)] for i in chosen) | scheduled
-        self.departed: set[DroneId] = set()
-        self._departures_done: set[int] = set()
-        self.nodes = {DroneId(c.drone_id): self._node(c) for c in clues}
-        self.signers = {DroneId(c.drone_id): Signer.from_hex(c.private_key) for c in clues}
-        self.decoder = codec.Decoder.from_manifest(manifest)
+        self.clock = VirtualClock()
         link = LinkModel(config.latency_s[0], config.latency_s[1], config.loss)
-        self.bus = MemoryBus(ids, link, np.random.default_rng(self.rng.integers(2**63)))
-        self.behaviours = self._behaviours()
+        self.network = MemoryNetwork(ids, link, self._child_rng(), self.clock)
         self.logs = {d: DroneLog() for d in ids}
-        self.position = {d: manifest.launch_enu_m for d in ids}
-        self.rejections: Counter[str] = Counter()
-        self._decoded: dict[bytes, Message | str] = {}
-        self._events: list[tuple[float, int, str, DroneId, object]] = []
+        behaviours = self._behaviours()
+        self.vehicles: dict[DroneId, StraightLineVehicle] = {}
+        self.daemons = {DroneId(c.drone_id): self._daemon(c, behaviours) for c in clues}
+        self._departures_done: set[int] = set()
+        self._turns: list[tuple[float, int, DroneId]] = []
+        # Each drone's latest scheduled turn. A due time that a turn leaves unchanged is
+        # not scheduled again: that turn has seen it, and nothing else would change.
+        self._scheduled: dict[DroneId, float] = {}
         self._seq = itertools.count()
-        self._flight: dict[DroneId, int] = {}  # flight counter: only the latest arrival counts
-        self._target: dict[DroneId, tuple[float, ...]] = {}
-        self._tick_at: dict[DroneId, float] = {}  # the pending deadline tick per drone
-        self.now = 0.0
+        self._flying = set(self.daemons) - self.liars  # honest drones not finished or aborted
 
     # ---- set-up --------------------------------------------------------------------------
 
-    def _node(self, clue: Clue) -> Node:
-        offsets = tuple(s.offset_enu_m for s in clue.steps)
-        rng = np.random.default_rng(self.rng.integers(2**63))
-        return Node(self.params, DroneId(clue.drone_id), offsets, rng)
+    def _child_rng(self) -> np.random.Generator:
+        return np.random.default_rng(self.rng.integers(2**63))
+
+    def _daemon(self, clue: Clue, behaviours: dict[DroneId, Behaviour]) -> Daemon:
+        drone = DroneId(clue.drone_id)
+        m = self.manifest
+        vehicle = StraightLineVehicle(
+            m.launch_enu_m,
+            m.timing.cruise_speed_m_s,
+            m.sigma_m,
+            self._child_rng(),
+            jammed=drone in self.config.jammed,
+        )
+        self.vehicles[drone] = vehicle
+        behaviour = behaviours.get(drone)
+        hook = None if behaviour is None else SimulatedLiar(drone, behaviour, self._view)
+        return Daemon(
+            m,
+            clue,
+            self.network.endpoint(drone),
+            vehicle,
+            EventLog(None, int(drone), wall_clock=self.clock),
+            config=SHELL_CONFIG,
+            outgoing=hook,
+            clock=self.clock,
+            rng=self._child_rng(),
+            on_action=functools.partial(self._record, drone),
+        )
 
     def _behaviours(self) -> dict[DroneId, Behaviour]:
         if not self.liars:
             return {}
         if self.config.strategy not in BEHAVIOURS:
             raise ValueError(f"unknown strategy {self.config.strategy!r}")
-        coalition = Coalition(
+        self.coalition = Coalition(
             self.liars,
             self.params,
             self.config.strategy,
             self.config.from_step,
-            np.random.default_rng(self.rng.integers(2**63)),
+            self._child_rng(),
             joins={drone: step for step, drone in self.config.zombies_at},
         )
         cls = BEHAVIOURS[self.config.strategy]
-        return {liar: cls(liar, coalition) for liar in self.liars}
+        return {liar: cls(liar, self.coalition) for liar in self.liars}
 
     # ---- the loop --------------------------------------------------------------------------
 
     def run(self) -> SimOutcome:
-        for drone, node in self.nodes.items():
-            self._apply(drone, node.start(0.0))
-        while not self._finished() and self.now < TIME_LIMIT_S:
+        for drone in self.daemons:
+            self._turn(drone)
+        while not self._finished() and self.clock.now < TIME_LIMIT_S:
             if not self._step_once():
                 break
         return self._outcome()
 
     def _step_once(self) -> bool:
-        bus_at = self.bus.next_time()
-        ev_at = self._events[0][0] if self._events else None
-        if bus_at is None and ev_at is None:
+        delivery_at = self.network.next_time()
+        turn_at = self._turns[0][0] if self._turns else None
+        if delivery_at is None and turn_at is None:
             return False
-        if ev_at is None or (bus_at is not None and bus_at <= ev_at):
-            delivery = self.bus.pop()
-            self.now = delivery.at
-            self._deliver(delivery.recipient, delivery.payload)
-        else:
-            at, _, kind, drone, payload = heapq.heappop(self._events)
-            self.now = at
-            self._fire(kind, drone, payload)
+        if turn_at is None or (delivery_at is not None and delivery_at <= turn_at):
+            delivery = self.network.pop()
+            self.clock.now = delivery.at
+            endpoint = self.network.endpoint(delivery.recipient)
+            if endpoint.wakes_for(delivery.key):
+                self._turn(delivery.recipient)
+            return True
+        at, _, drone = heapq.heappop(self._turns)
+        if self._scheduled.get(drone) == at:  # not overtaken by a later schedule
+            self.clock.now = at
+            self._turn(drone)
         return True
 
+    def _turn(self, drone: DroneId) -> None:
+        if drone in self.network.departed:
+            return
+        daemon = self.daemons[drone]
+        daemon.turn()
+        now = daemon.mission_time(self.clock.now)
+        due = daemon.next_due_s(now)
+        if due < float("inf") and self._scheduled.get(drone) != due:
+            self._scheduled[drone] = max(due, now)
+            heapq.heappush(self._turns, (self._scheduled[drone], next(self._seq), drone))
+
     def _finished(self) -> bool:
-        honest = (n for d, n in self.nodes.items() if d not in self.liars | self.departed)
-        return all(n.phase in (Phase.DONE, Phase.ABORTED) for n in honest)
+        return not self._flying - self.network.departed
 
-    def _schedule(self, at: float, kind: str, drone: DroneId, payload: object = None) -> None:
-        heapq.heappush(self._events, (at, next(self._seq), kind, drone, payload))
+    # ---- what the shells report ------------------------------------------------------------
 
-    def _fire(self, kind: str, drone: DroneId, payload: object) -> None:
-        if kind == "arrive" and payload == self._flight.get(drone):
-            self.position[drone] = self._target[drone]
-            self._feed(drone, ev.Arrived(self.now))
-        elif kind == "fix":
-            self._feed(drone, ev.Fix(self.now, payload))  # type: ignore[arg-type]
-        elif kind == "tick":
-            self._feed(drone, ev.Tick(self.now))
-        elif kind == "wake":
-            self._send_all(drone, self.behaviours[drone].wake(self._view(drone)))
-        elif kind == "send":
-            self._publish_raw(drone, payload)  # type: ignore[arg-type]
-
-    def _feed(self, drone: DroneId, event: ev.Event) -> None:
-        if drone not in self.departed:
-            self._apply(drone, self.nodes[drone].handle(event))
-
-    # ---- deliveries -------------------------------------------------------------------------
-
-    def _deliver(self, recipient: DroneId, payload: bytes) -> None:
-        if recipient in self.departed:
-            return
-        decoded = self._decode(payload)
-        if isinstance(decoded, str):
-            self._feed(recipient, ev.Rejected(self.now, decoded))
-            return
-        if recipient in self.behaviours:
-            self.behaviours[recipient].observe(payload, decoded.header.step)
-        self._feed(recipient, ev.Received(self.now, decoded, payload))
-        if isinstance(decoded, Evidence):
-            for inner in decoded.envelopes:
-                opened = self._decode(inner)
-                if isinstance(opened, str):
-                    self._feed(recipient, ev.Rejected(self.now, opened))
-                else:
-                    self._feed(recipient, ev.Received(self.now, opened, inner, relayed=True))
-
-    def _decode(self, payload: bytes) -> Message | str:
-        """Decode once per distinct envelope: decoding is a pure function of the bytes."""
-        cached = self._decoded.get(payload)
-        if cached is None:
-            try:
-                cached = self.decoder.decode(payload)
-            except PeerMisbehaved as err:
-                cached = err.reason
-            self._decoded[payload] = cached
-        return cached
-
-    # ---- actions ------------------------------------------------------------------------------
-
-    def _apply(self, drone: DroneId, actions: list[ev.Action]) -> None:
+    def _record(self, drone: DroneId, action: ev.Action, now: float) -> None:
         log = self.logs[drone]
-        for action in actions:
-            if isinstance(action, ev.Publish):
-                self._publish(drone, action.message)
-            elif isinstance(action, ev.FlyTo):
-                self._fly(drone, action.target_enu_m)
-                self._depart_at(action.step)
-            elif isinstance(action, ev.Decided):
-                log.decisions[action.step] = action
-            elif isinstance(action, ev.Abstained):
-                log.abstentions.append(action)
-            elif isinstance(action, ev.Withdrew):
-                log.withdrawals.append(action)
-            elif isinstance(action, ev.Excluded):
-                log.exclusions.append((self.nodes[drone].step, action))
-            elif isinstance(action, ev.Aborted):
-                log.aborted = action
-            elif isinstance(action, ev.Finished):
-                log.finished = True
-        self._after(drone)
-
-    def _after(self, drone: DroneId) -> None:
-        node = self.nodes[drone]
-        if node.phase is Phase.MEASURE and node.phase_since == self.now and not node.fixes:
-            self._schedule_fixes(drone)
-        deadline = node.next_deadline()
-        if deadline is not None and self._tick_at.get(drone) != deadline:
-            self._tick_at[drone] = deadline
-            self._schedule(max(deadline, self.now), "tick", drone)
-
-    def _publish(self, drone: DroneId, message: Message) -> None:
-        behaviour = self.behaviours.get(drone)
-        if behaviour is None:
-            self._publish_raw(drone, (codec.encode(message, self.signers[drone]), None))
-            return
-        self._send_all(drone, behaviour.transform(message, self._view(drone)))
-
-    def _send_all(self, drone: DroneId, outputs: list[Send | Wake]) -> None:
-        for out in outputs:
-            if isinstance(out, Wake):
-                self._schedule(self.now + out.after_s, "wake", drone)
-                continue
-            raw = out.envelope if out.envelope is not None else None
-            if raw is None and out.message is not None:
-                raw = codec.encode(out.message, self.signers[drone])
-            if raw is None:
-                continue
-            if out.delay_s > 0:
-                self._schedule(self.now + out.delay_s, "send", drone, (raw, out.to))
-            else:
-                self._publish_raw(drone, (raw, out.to))
-
-    def _publish_raw(self, drone: DroneId, item: tuple[bytes, DroneId | None]) -> None:
-        raw, to = item
-        if drone not in self.departed:
-            self.bus.publish(drone, raw, self.now, to=to)
+        if isinstance(action, ev.FlyTo):
+            self._depart_at(action.step)
+        elif isinstance(action, ev.Decided):
+            log.decisions[action.step] = action
+        elif isinstance(action, ev.Abstained):
+            log.abstentions.append(action)
+        elif isinstance(action, ev.Withdrew):
+            log.withdrawals.append(action)
+        elif isinstance(action, ev.Excluded):
+            log.exclusions.append((self.daemons[drone].node.step, action))
+        elif isinstance(action, ev.Aborted):
+            log.aborted = action
+            self._flying.discard(drone)
+        elif isinstance(action, ev.Finished):
+            log.finished = True
+            self._flying.discard(drone)
 
     def _depart_at(self, step: int) -> None:
         """The first drone to start `step` marks the swarm's arrival there: the drones
-        scheduled to leave at this waypoint are gone, and everyone's membership says so."""
+        scheduled to leave at this waypoint are gone, and every other drone's next turn
+        (due now) sees their liveliness tokens vanish."""
         if step in self._departures_done:
             return
         self._departures_done.add(step)
         leaving = {drone for s, drone in self.config.departures if s == step}
         if not leaving:
             return
-        self.departed |= leaving
-        alive = frozenset(self.nodes) - self.departed
-        for drone in alive:
-            self._feed(drone, ev.Membership(self.now, alive))
-
-    def _fly(self, drone: DroneId, target: tuple[float, ...]) -> None:
-        self._target[drone] = target
-        flight = self._flight.get(drone, 0) + 1
-        self._flight[drone] = flight
-        distance = float(np.linalg.norm(np.subtract(target, self.position[drone])))
-        speed = self.manifest.timing.cruise_speed_m_s
-        self._schedule(self.now + distance / speed, "arrive", drone, flight)
-
-    def _schedule_fixes(self, drone: DroneId) -> None:
-        if drone in self.config.jammed:
-            return
-        sigma = self.manifest.sigma_m
-        pos = np.array(self.position[drone])
-        bias = self.rng.normal(scale=sigma, size=pos.shape)
-        count = int(self.params.measure_window_s / FIX_PERIOD_S)
-        for k in range(1, count + 1):
-            noise = self.rng.normal(scale=WHITE_NOISE_FRACTION * sigma, size=pos.shape)
-            fix = tuple(float(x) for x in pos + bias + noise)
-            self._schedule(self.now + k * FIX_PERIOD_S - 1e-9, "fix", drone, fix)
+        self.network.depart(leaving)
+        for drone in self.network.alive():
+            self._scheduled[drone] = self.clock.now
+            heapq.heappush(self._turns, (self.clock.now, next(self._seq), drone))
 
     # ---- the liars' view -----------------------------------------------------------------------
 
-    def _view(self, drone: DroneId) -> LieView:
-        node = self.nodes[drone]
+    def _view(self, drone: DroneId, now: float) -> LieView:
+        node = self.daemons[drone].node
+        nodes = {liar: self.daemons[liar].node for liar in self.liars}
         own = {
-            liar: self.nodes[liar].round.own_pos or self._target.get(liar, self.params.launch_enu_m)
-            for liar in self.liars
-            if self.nodes[liar].step == node.step
+            liar: n.round.own_pos or self.vehicles[liar].target_enu_m
+            for liar, n in nodes.items()
+            if n.step == node.step
         }
         honest = {
             sender: pos
-            for liar in self.liars
-            for sender, (pos, _) in self.nodes[liar].round.reveals.items()
-            if sender not in self.liars and self.nodes[liar].round.attempt == node.attempt
+            for n in nodes.values()
+            for sender, (pos, _) in n.round.reveals.items()
+            if sender not in self.liars and n.round.attempt == node.attempt
         }
         expected = len(node.members - self.liars - node.round.withdrawn)
-        return LieView(self.now, node.step, node.attempt, own, honest, expected)
+        return LieView(now, node.step, node.attempt, own, honest, expected)
 
     def _outcome(self) -> SimOutcome:
         total: Counter[str] = Counter()
-        for node in self.nodes.values():
-            total.update(node.rejections)
+        for daemon in self.daemons.values():
+            total.update(daemon.rejections)
         return SimOutcome(
             manifest=self.manifest,
             truth=self.truth,
             liars=self.liars,
             logs=self.logs,
             rejections=total,
-            end_time_s=self.now,
-            messages_sent=self.bus.sent,
-            messages_lost=self.bus.lost,
-            aimed_lies=next(iter(self.behaviours.values())).coalition.aimed
-            if self.behaviours
-            else 0,
-            departed=frozenset(self.departed),
+            end_time_s=self.clock.now,
+            messages_sent=self.network.sent,
+            messages_lost=self.network.lost,
+            aimed_lies=self.coalition.aimed if self.liars else 0,
+            departed=frozenset(self.network.departed),
         )
 
 
@@ -347,4 +292,4 @@ def simulate(manifest: Manifest, clues: list[Clue], truth: Truth, config: SimCon
     return Simulation(manifest, clues, truth, config).run()
 
 
-__all__ = ["SimConfig", "SimOutcome", "Simulation", "simulate"]
+__all__ = ["DroneLog", "SimConfig", "SimOutcome", "Simulation", "VirtualClock", "simulate"]

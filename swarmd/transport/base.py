@@ -14,8 +14,10 @@ class Bus(Protocol):
     may block for longer than `wait`'s timeout.
     """
 
-    def publish(self, key: str, payload: bytes) -> None:
-        """Send `payload` on `key` (never blocks on the network)."""
+    def publish(self, key: str, payload: bytes, to: DroneId | None = None) -> None:
+        """Send `payload` on `key` (never blocks on the network). `to` is a wish for
+        one recipient alone: pub/sub cannot address a peer, so the Zenoh bus delivers
+        to every subscriber anyway, and only the simulator's network honours it."""
 
     def drain(self) -> list[tuple[str, bytes]]:
         """Everything received since the last drain, oldest first."""

@@ -286,8 +286,9 @@ class ZenohBus:
 
     # ---- the Bus protocol ---------------------------------------------------------------
 
-    def publish(self, key: str, payload: bytes) -> None:
-        """Put `payload` on `key` (congestion control DROP: never blocks)."""
+    def publish(self, key: str, payload: bytes, to: DroneId | None = None) -> None:
+        """Put `payload` on `key` (congestion control DROP: never blocks); every
+        subscriber gets it, whatever `to` asks (see `Bus.publish`)."""
         try:
             self.session.put(key, payload)
         except zenoh.ZError as err:

@@ -15,6 +15,7 @@ Plain helpers, not fixtures, so that hypothesis tests can call them per example.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import math
@@ -34,6 +35,7 @@ from adversary.behaviours import LieView, Output, Send, Tangent
 from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
 from launcher.results.report import sim_summary
 from launcher.simulation.simulator import SimConfig, SimOutcome, Simulation
+from swarmd import codec
 from swarmd.core.geometry import SolveResult, solve
 from swarmd.core.messages import Decide, DroneId, Message
 from swarmd.mission import Manifest, StepPublic
@@ -180,17 +182,19 @@ def fly(
     weakening: Weakening | None = None,
     tap: bool = False,
 ) -> Flight:
-    """Simulate one mission. `tap` records every envelope published on the bus."""
+    """Simulate one mission. `tap` records every envelope published on the network
+    (the frame less its MAC tags, which only their recipients could check)."""
     sim = Simulation(planned.manifest, list(planned.clues), planned.truth, config)
     published: list[bytes] = []
     if tap:
-        publish = sim.bus.publish
+        send, roster = sim.network.send, planned.manifest.drones
 
-        def recording(sender: DroneId, payload: bytes, now: float, **kw: Any) -> None:
-            published.append(payload)
-            publish(sender, payload, now, **kw)
+        def recording(sender: DroneId, key: str, payload: bytes, to: DroneId | None) -> None:
+            with contextlib.suppress(ValueError):
+                published.append(codec.unframe(payload, roster))
+            send(sender, key, payload, to)
 
-        sim.bus.publish = recording  # type: ignore[method-assign]
+        sim.network.send = recording  # type: ignore[method-assign]
     if weakening is None:
         outcome = sim.run()
     else:

@@ -76,7 +76,7 @@ class FakeBus:
     overflow: int = 0
     quieted: tuple[str, ...] = ()
 
-    def publish(self, key: str, payload: bytes) -> None:
+    def publish(self, key: str, payload: bytes, to: DroneId | None = None) -> None:
         assert self.closes == 0, "published after close"
         self.sent.append((key, payload))
         self.network.broadcast(self, key, payload)
