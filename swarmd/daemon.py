@@ -7,16 +7,12 @@ time, now = (monotonic() - t0) · time_scale, then in this order:
 
   1. membership: a change in `bus.alive()` becomes a `Membership` event;
   2. the vehicle: `poll(now)` gives `Arrived`/`Fix` events (stamped when they happened);
-  3. the bus: every drained sample is routed by key. RF-environment samples go to the
-     vehicle. Protocol frames for a step the core has finished are dropped by key and
-     counted here as `stale_step` (evidence and the Abstains of the step just left
-     excepted; the Decides of the step just left are held until the drone is at its
-     next point: `_set_aside`). The rest are decoded and authenticated by our MAC tag
-     (a rejection is fed as `Rejected`, so the core counts it by reason), and the
-     envelopes inside an Evidence are decoded with their signatures and fed as
-     `Received(relayed=True)`, as in `launcher.sim`; anything else is only shown to the
-     outgoing hook. The whole drain goes to the core in one `Node.handle_all`, which
-     checks its phase conditions once, not per message;
+  3. the bus: the drain goes through the intake policy (`swarmd.intake`: set aside
+     by key, Decides of the current step deferred to a second batch, decoded and
+     authenticated by our MAC tag, Evidence unwrapped, early messages held). RF
+     samples go to the vehicle; each batch goes to the core in one `Node.handle_all`,
+     which checks its phase conditions once, not per message. After every core call
+     the intake hands over what it held for the step, attempt or point just reached;
   4. timers: delayed posts and wake-ups of the outgoing hook that fell due;
   5. a `Tick` once the core's next deadline has passed.
 
@@ -28,7 +24,7 @@ next thing falls due, never longer than MAX_WAIT_S, so a signal is seen promptly
 
 Before the mission starts the daemon waits (wall seconds) until every roster
 member's liveliness token is present or `start_wait_s` passes; samples that arrive
-meanwhile are kept and fed after `Node.start`. After DONE or ABORTED it lingers
+meanwhile are held by the intake and fed after `Node.start`. After DONE or ABORTED it lingers
 `linger_s` (wall) so its last messages get out, then returns. The bus is closed on
 every way out, exceptions included.
 """
@@ -54,10 +50,12 @@ from swarmd.core.geometry import IntArray
 from swarmd.core.messages import DroneId, Evidence, Message, MessageKind, Reveal, kind_of
 from swarmd.core.node import Node, Phase
 from swarmd.core.randomness import Randomness
+from swarmd.core.reasons import Reason
 from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.errors import PeerMisbehaved
 from swarmd.eventlog import EventLog
 from swarmd.hooks import HookOutput, OutgoingHook, Post, WakeAfter
+from swarmd.intake import Intake
 from swarmd.mission import Clue, Manifest, protocol_params
 from swarmd.transport import keys
 from swarmd.transport.base import Bus
@@ -67,17 +65,10 @@ from swarmd.vehicle.base import Vehicle
 EXIT_FINISHED = 0
 EXIT_ABORTED = 1
 EXIT_CRASHED = 70  # EX_SOFTWARE: our own bug; the traceback is on stderr
-_EVIDENCE = keys.phase_segment(MessageKind.EVIDENCE)
-_DECIDE = keys.phase_segment(MessageKind.DECIDE)
-_ABSTAIN = keys.phase_segment(MessageKind.ABSTAIN)
 MAX_WAIT_S = 0.05  # wall: the longest the loop sleeps, so signals are seen promptly
-# A drained frame: key, payload, and the (step, phase segment) its key names (None: not
-# a protocol frame's key).
-_Sample = tuple[str, bytes, tuple[int, str] | None]
 # The phases whose core wants the vehicle's events (arrival, fixes) as they happen. In
 # the others the loop need not wake for them: it polls on its next turn anyway.
 _VEHICLE_PHASES = frozenset({Phase.FLY, Phase.MEASURE})
-LEFT_DECIDES_PER_DRONE = 4  # held Decides of the step left (an honest drone sends one per attempt)
 
 
 class SystemRandomness:
@@ -148,22 +139,17 @@ class Daemon:
         self.decoder = codec.Decoder.from_manifest(manifest)
         self.macs = PairwiseMacs(self.signer, manifest.drone_keys, self.me, self.mission)
         self.roster = self.node.params.roster
-        self._prefix_msg = keys.all_messages(self.mission).removesuffix("**")
-        self._prefix_rf = keys.all_gnss_emitters(self.mission).removesuffix("*")
+        self.intake = Intake(self.mission, self.decoder, self.macs, hooked=outgoing is not None)
         self._created_wall = clock()
         self.t0: float | None = None
         self.status: ExitStatus | None = None
         self._linger_until = 0.0
-        self._early: list[tuple[str, bytes]] = []
         self._timers: list[_Timer] = []
         self._seq = itertools.count()
         self._alive: frozenset[DroneId] = frozenset()
         self._shown: tuple[int, int, str] | None = None
         self._next_telemetry = 0.0
         self._shut = False
-        self._stale_dropped = 0  # frames dropped by key (`_set_aside`), before the core
-        # Decides for the step just left, checked once we are at our next point.
-        self._left_decides: list[tuple[str, bytes]] = []
 
     # ---- the loop -------------------------------------------------------------------------
 
@@ -200,7 +186,7 @@ class Daemon:
         """One non-blocking pass of the loop; the exit status once it is time to exit."""
         wall = self.clock()
         if self.t0 is None:
-            self._early.extend(self.bus.drain())
+            self.intake.hold_until_start(self.bus.drain())
             waited = wall - self._created_wall
             if self.roster <= self.bus.alive() or waited >= self.config.start_wait_s:
                 self._start(wall, waited)
@@ -216,7 +202,7 @@ class Daemon:
             if not isinstance(event, ev.Fix) or self.node.phase is Phase.MEASURE:
                 self._feed(event)
         self._receive_all(self.bus.drain(), now)
-        self._check_left_decides(now)
+        self._core(self.intake.release(self.node, now), now)  # arrived: the left Decides
         self._fire_timers(now)
         deadline = self.node.next_deadline()
         if deadline is not None and now >= deadline:
@@ -249,7 +235,7 @@ class Daemon:
     @property
     def rejections(self) -> Counter[str]:
         """Refused input by reason: the core's count plus the frames dropped by key."""
-        return self.node.rejections + Counter(stale_step=self._stale_dropped)
+        return self.node.rejections + Counter({Reason.STALE_STEP: self.intake.stale_dropped})
 
     def mission_time(self, wall: float) -> float:
         """Mission seconds at wall-clock reading `wall` (0 until the mission starts)."""
@@ -271,8 +257,7 @@ class Daemon:
         self.log.write(start, 0.0)
         self._apply(self.node.start(0.0), 0.0)
         self._check_membership(0.0)
-        early, self._early = self._early, []
-        self._receive_all(early, 0.0)
+        self._receive_all(self.intake.take_started(), 0.0)
 
     def _check_end(self, wall: float) -> None:
         if self.node.phase is Phase.DONE:
@@ -300,117 +285,42 @@ class Daemon:
             self.log.write(eventlog.Membership(alive=tuple(sorted(alive))), now)
             self._feed(ev.Membership(now, alive))
 
-    def _receive_all(
-        self, samples: list[tuple[str, bytes]], now: float, *, defer: bool = True
-    ) -> None:
-        """Decode one drain's samples and feed the core all of them at once.
-
-        Peers' Decides for our current step go last, in a second batch: the core would
-        solve before adopting anyway, and once it has solved and moved on they are
-        Decides of the step it left, which wait (`_set_aside`) instead of being decoded
-        while peers are still solving."""
-        first: list[_Sample] = []
-        decides: list[_Sample] = []
-        current = (self.node.step, _DECIDE)
-        for key, payload in samples:
-            slot = keys.step_and_phase(self.mission, key)  # parsed once per frame
-            later = self.outgoing is None and slot == current
-            (decides if later else first).append((key, payload, slot))
-        for batch in (first, decides):
-            events: list[ev.Event] = []
-            for sample in batch:
-                self._receive(sample, now, events, defer=defer)
-            if events:
-                self._apply(self.node.handle_all(events), now)
-
-    def _quiet_left_decides(self, step: int) -> None:
-        """Flying to `step`'s point: the Decides of the step before, which arrive now by
-        the hundred, need not wake the loop (they wait for `_check_left_decides`
-        anyway). On two cores shared by a hundred drones, a loop turn for each one
-        took CPU from the peers still solving that step."""
-        if self.outgoing is None and step >= 1:
-            self.bus.quiet((keys.phase_prefix(self.mission, step - 1, MessageKind.DECIDE),))
-
-    def _check_left_decides(self, now: float) -> None:
-        """Hand the core the Decides of the step we left once we are at our next point.
-
-        They can no longer change where we fly, only expose an equivocation (a `seen`
-        digest unlike ours makes the core relay our copy), and that need not be done
-        while peers are still solving the step: on a shared machine it would take their
-        CPU. Arriving comes before measuring, so it is still done before the next
-        commitments go out."""
-        if not self._left_decides or self.node.phase is Phase.FLY:
-            return
-        waiting, self._left_decides = self._left_decides, []
-        self._receive_all(waiting, now, defer=False)
-
-    def _receive(self, sample: _Sample, now: float, events: list[ev.Event], *, defer: bool) -> None:
-        key, payload, _ = sample
-        if key.startswith(self._prefix_rf):
+    def _receive_all(self, samples: list[tuple[str, bytes]], now: float) -> None:
+        """Run one drain through the intake (`swarmd.intake`) and feed the core: RF to
+        the vehicle, the frames in one `Node.handle_all`, then the deferred Decides."""
+        drain = self.intake.sort(samples, self.node.step)
+        events: list[ev.Event] = []
+        for payload in drain.rf:
             try:
                 self.vehicle.sense_rf(rf.decode(payload), now)
             except rf.RFFormatError:
-                events.append(ev.Rejected(now, "bad_rf"))
-            return
-        if not key.startswith(self._prefix_msg):
-            if self.outgoing is not None:
-                self.outgoing.observe(key, payload, None, now)
-            return
-        if self._set_aside(sample, now, events, defer=defer):
-            return
-        try:
-            message, envelope = self.decoder.decode_frame(payload, self.macs)
-        except PeerMisbehaved as err:
-            message, envelope = None, b""
-            events.append(ev.Rejected(now, err.reason))
-        if self.outgoing is not None:
-            self.outgoing.observe(key, payload, message, now)
-        if message is None:
-            return
-        events.append(ev.Received(now, message, envelope))
-        if isinstance(message, Evidence):
-            for inner in message.envelopes:
-                try:
-                    # The signature too: a relayed envelope proves nothing without it.
-                    quoted = self.decoder.decode(inner)
-                except PeerMisbehaved as err:
-                    events.append(ev.Rejected(now, err.reason))
-                    continue
-                events.append(ev.Received(now, quoted, inner, relayed=True))
+                events.append(ev.Rejected(now, Reason.BAD_RF))
+        observe = None if self.outgoing is None else self.outgoing.observe
+        if observe is not None:
+            for key, payload in drain.other:
+                observe(key, payload, None, now)
+        events += self.intake.admit(drain.frames, self.node, now, observe)
+        self._core(events, now)
+        # Admitted only now: against the step the first batch may have moved the core to.
+        self._core(self.intake.admit(drain.decides, self.node, now, observe), now)
 
-    def _set_aside(
-        self, sample: _Sample, now: float, events: list[ev.Event], *, defer: bool
-    ) -> bool:
-        """Whether a frame is not decoded now, judged by its key alone.
+    def _core(self, events: list[ev.Event], now: float) -> None:
+        """Feed `events` to the core and carry out its actions; then feed whatever the
+        intake held for the step, attempt or point the core has now reached."""
+        while events:
+            self._apply(self.node.handle_all(events), now)
+            events = self.intake.release(self.node, now)
 
-        Frames for a step the core has finished are dropped and counted as `stale_step`:
-        nothing the core holds would change. Evidence is always decoded, since a proof
-        excludes its accused whatever the step, and so are Abstains for the step just
-        left, which make the core send the Decide it held back. Decides for the step
-        just left are held for `_check_left_decides`. The key is only the sender's
-        claim; an honest sender's is always true, and a frame filed under a wrong key
-        is one its receivers may ignore. A hook (an adversary's) sees every frame."""
-        key, payload, slot = sample
-        if self.outgoing is not None or slot is None or slot[1] == _EVIDENCE:
-            return False
-        step, phase = slot
-        if step >= self.node.step:
-            return False
-        if step == self.node.step - 1 and phase == _ABSTAIN:
-            return False  # a peer that found no decision asks for ours (the core decides)
-        if step == self.node.step - 1 and phase == _DECIDE:
-            if not defer:
-                return False
-            if len(self._left_decides) < LEFT_DECIDES_PER_DRONE * len(self.roster):
-                self._left_decides.append((key, payload))
-            else:
-                events.append(ev.Rejected(now, "buffer_full"))
-            return True
-        self._stale_dropped += 1
-        return True
+    def _quiet_left_decides(self, step: int) -> None:
+        """Flying to `step`'s point: the Decides of the step before, which arrive now by
+        the hundred, need not wake the loop (the intake holds them until we are at the
+        point anyway). On two cores shared by a hundred drones, a loop turn for each
+        one took CPU from the peers still solving that step."""
+        if self.outgoing is None and step >= 1:
+            self.bus.quiet((keys.phase_prefix(self.mission, step - 1, MessageKind.DECIDE),))
 
     def _feed(self, event: ev.Event) -> None:
-        self._apply(self.node.handle(event), event.now)
+        self._core([event], event.now)
 
     # ---- output -------------------------------------------------------------------------------
 

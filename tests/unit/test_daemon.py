@@ -388,7 +388,7 @@ def test_peers_decides_in_the_drain_that_completes_our_reveals_are_not_decoded_n
     # point, as Decides that arrive after it moved on do.
     [decided] = events(log_dir, 0, "decided")
     assert late.node.step == 1 and not decided["adopted"]
-    assert sorted(k for k, _ in late._left_decides) == sorted(held)
+    assert sorted(late.intake.held_keys()) == sorted(held)
     # And the rest of step 0's Decides no longer wake its loop.
     bus = late.bus
     assert isinstance(bus, FakeBus)
