@@ -25,9 +25,9 @@ switching off) ends the capture: the offset snaps back to zero. While jammed the
 vehicle dead-reckons without error (no inertial drift is modelled).
 
 Vectors are tuples of floats and the arithmetic is `math`, not numpy: on vectors of two
-or three elements numpy's per-call overhead made a poll in flight cost 238 µs (77 µs
-now, `benchmarks/vehicle.py`), and on a machine that runs a hundred drones the flying
-ones took that CPU from the peers still deciding. The draws come from the standard
+or three elements numpy's per-call overhead costs three times the arithmetic
+(`benchmarks/vehicle.py` prints both), and on a machine that runs a hundred drones the
+flying ones take that CPU from the peers still deciding. The draws come from the standard
 library's `random.Random` as well, seeded per vehicle: `numpy.random` alone would add
 2.2-6.6 MiB to every drone's resident set.
 """
@@ -43,7 +43,7 @@ from swarmd.core import events as ev
 from swarmd.vehicle.base import VehicleEvent, VehicleSpec, register
 from swarmd.vehicle.rf import Emitter
 
-WHITE_NOISE_FRACTION = 0.25  # white fix noise, as a fraction of σ (as in launcher.sim)
+WHITE_NOISE_FRACTION = 0.25  # white fix noise, as a fraction of σ (as the simulator's)
 Vector = tuple[float, ...]
 
 
