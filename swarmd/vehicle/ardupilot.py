@@ -296,6 +296,8 @@ class ArduPilotVehicle:
         if self.mode_ours is None or mode == self.mode_ours or self._fault is not None:
             return
         assert mode is not None
+        if self.prep.on_ground_mode_change(mode):
+            return
         self.take_over(
             f"the autopilot switched to {mm.mode_name(mode)}, which we did not ask for: "
             "a pilot or a failsafe is in charge"

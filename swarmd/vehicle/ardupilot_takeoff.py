@@ -62,13 +62,13 @@ class Preparation:
         self.simgps: SimGPS | None = None
         self.failure: str | None = None  # the vehicle is not one we can fly
         self.open_error = ""
-        self.last_refusal = ""
+        self._refusal: Outcome | None = None
         self.ekf_flags: int | None = None
         self._next_open_s = -math.inf
         self._next_try_s = -math.inf
         self._asked_at_s = -math.inf
         self._armed_at_s = -math.inf
-        self._texts: list[str] = []  # refusal reasons since the last command
+        self._texts: list[str] = []  # refusal reasons since the last command went out
         self._noted: dict[str, float] = {}
 
     @property
@@ -192,12 +192,21 @@ class Preparation:
             # but a refused stream means fixes or positions may never come.
             self.v.note(f"refused: {outcome.describe()}")
 
-    def _refused(self, outcome: Outcome, wall: float) -> None:
+    @property
+    def last_refusal(self) -> str:
+        """The last refusal and the autopilot's reasons for it ("" if none yet).
+
+        ArduPilot acks a command at once and sends its STATUSTEXT reasons after the
+        ack, so the reasons are those heard since the refused command was sent."""
+        if self._refusal is None:
+            return ""
         reasons = "; ".join(dict.fromkeys(self._texts)) or "no reason given"
-        refusal = f"{outcome.describe()} ({reasons})"
-        if refusal != self.last_refusal:
-            self.v.note(f"refused, will retry: {refusal}")
-        self.last_refusal = refusal
+        return f"{self._refusal.describe()} ({reasons})"
+
+    def _refused(self, outcome: Outcome, wall: float) -> None:
+        if self._refusal is None or outcome.describe() != self._refusal.describe():
+            self.v.note(f"refused, will retry: {outcome.describe()}")
+        self._refusal = outcome
         self._next_try_s = wall + self.v.timing.retry_s
 
     def _on_arm(self, outcome: Outcome, wall: float) -> None:
@@ -220,6 +229,18 @@ class Preparation:
         if not self.v.armed and heard_since:
             self.stage, self.v.state = Stage.ARM, AutopilotState.WAITING_EKF
 
+    def on_ground_mode_change(self, mode: int) -> bool:
+        """Whether a mode we did not ask for is only a reason to ask again: on the
+        ground, disarmed, before our arm (a SITL's RC mode switch sets its mode about a
+        second after boot). From the arm on, the same change means a pilot is in charge."""
+        v = self.v
+        if self.stage not in (Stage.MODE, Stage.ARM) or v.armed:
+            return False
+        v.note(f"switched to {mm.mode_name(mode)} on the ground: asking for GUIDED again")
+        v.mode_ours = None
+        self.stage, self._next_try_s = Stage.MODE, -math.inf
+        return True
+
     def on_disarmed(self) -> None:
         """A HEARTBEAT shows the vehicle disarmed (it was armed)."""
         v = self.v
@@ -229,6 +250,8 @@ class Preparation:
             self._next_try_s = -math.inf
         elif self.stage is Stage.READY and v.fault is None:
             v.disarmed_in_flight()
+        elif v.fault is not None and v.fault.kind == "pilot":
+            v.state = AutopilotState.LANDED  # the pilot's or the failsafe's landing is done
         elif self.stage is Stage.ENDING and v.fault is None:
             v.state = AutopilotState.LANDED
             v.note("landed and disarmed")

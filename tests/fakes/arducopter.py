@@ -7,10 +7,12 @@ its own simulated time by `step(now_s)`; it never reads a clock. Like ArduCopter
 - HEARTBEAT at 1 Hz (MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_TYPE_QUADROTOR, custom_mode);
   the other streams only once asked for with MAV_CMD_SET_MESSAGE_INTERVAL, at the
   asked interval; GLOBAL_POSITION_INT reads 0, 0 until the EKF has a position.
-- The EKF has a position `position_s` after boot: until then GUIDED is refused
-  ("Mode change to GUIDED failed: requires position"). It passes the pre-arm checks
+- The EKF has a position `position_s` after boot and passes the pre-arm checks
   `ekf_ready_s` after boot (and only while the GPS works): until then arming is
-  refused (COMMAND_ACK `arm_refusal`, STATUSTEXT "PreArm: ...").
+  refused (COMMAND_ACK `arm_refusal`, STATUSTEXT "PreArm: ..."). Disarmed, any mode
+  change is accepted (ArduCopter/mode.cpp); armed, GUIDED needs the position.
+- `mode_switch_s` after boot the RC mode switch is read once and sets its mode
+  (STABILIZE), as a SITL's default RC inputs do about a second after boot.
 - Armed on the ground with no NAV_TAKEOFF within `auto_disarm_s`: it disarms.
 - Every COMMAND_LONG is acked: ACCEPTED, FAILED, or UNSUPPORTED.
 - GUIDED follows SET_POSITION_TARGET_GLOBAL_INT (frame 6, mask 0x0DF8 only) at
@@ -20,7 +22,9 @@ its own simulated time by `step(now_s)`; it never reads a clock. Like ArduCopter
 - The SIM_GPS parameters of `naming` ("new": SIM_GPS1_ENABLE / SIM_GPS1_GLTCH_*,
   "old": SIM_GPS_DISABLE / SIM_GPS_GLITCH_*, None: a real vehicle) answer
   PARAM_REQUEST_LIST, PARAM_REQUEST_READ and PARAM_SET. A disabled GPS gives fix_type
-  0; a glitch offsets the GPS, and the EKF, following it, steers the airframe away.
+  1 (as SITL's does) and, `ekf_failsafe_s` later in GUIDED flight, the EKF failsafe's
+  LAND; a glitch offsets the GPS, and the EKF, following it, steers the airframe away.
+- STATUSTEXT reasons for a refusal follow its COMMAND_ACK, as ArduPilot's do.
 - On demand: `drop_link` (silent both ways), `restore_link`, `hang_up` (close the
   link), and `pilot(mode)` (a pilot or a failsafe switching mode).
 """
@@ -62,11 +66,13 @@ class FakeConfig:
     climb_m_s: float = 2.5
     land_m_s: float = 1.5
     gps_sigma_m: float = 0.3
+    fix_type: int = 6  # what SITL's simulated u-blox reports (RTK fixed); 1 when disabled
     naming: str | None = "new"
     filler_params: int = 40
     params_per_step: int = 25  # how fast the parameter list streams out
     lose_param_every: int = 0  # drop every n-th PARAM_VALUE of a list (0: none)
-    ekf_failsafe_s: float | None = None  # jammed this long in flight: LAND
+    ekf_failsafe_s: float | None = 8.0  # jammed this long in flight: LAND (as SITL)
+    mode_switch_s: float | None = 1.0  # the RC mode switch sets STABILIZE (None: never)
     refuse_takeoffs: int = 0  # refuse the first n NAV_TAKEOFFs
     refused_modes: frozenset[int] = frozenset()  # DO_SET_MODE to these fails
     autopilot: int = mm.AUTOPILOT_ARDUPILOTMEGA  # what the HEARTBEAT says it is
@@ -120,6 +126,8 @@ class FakeArduCopter:
         self._param_queue: list[int] = []
         self._list_sent = 0
         self._takeoffs_refused = 0
+        self._switch_read = False
+        self._after_ack: list[Any] = []  # STATUSTEXTs waiting for the ack they explain
 
     # ---- faults on demand -------------------------------------------------------------------
 
@@ -151,6 +159,13 @@ class FakeArduCopter:
             self._handle(msg)
         self._fly(dt_s)
         self._failsafes()
+        switch_s = self.config.mode_switch_s
+        if switch_s is not None and now_s >= switch_s and not self._switch_read:
+            self._switch_read = True
+            self._set_mode(STABILIZE)
+        texts, self._after_ack = self._after_ack, []
+        for text in texts:
+            self._send(text)
         if self.linked and not self.link.closed:
             self._send_due()
 
@@ -220,6 +235,9 @@ class FakeArduCopter:
     def _ack(self, msg: Any, result: int) -> None:
         self.record.commands.append((self.now_s, int(msg.command), result))
         self._send(mavlink2.MAVLink_command_ack_message(int(msg.command), result))
+        texts, self._after_ack = self._after_ack, []
+        for text in texts:  # ArduPilot queues its reasons: they follow the ack
+            self._send(text)
 
     def _interval(self, message_id: int, interval_us: float) -> int:
         if message_id not in STREAMABLE:
@@ -235,7 +253,8 @@ class FakeArduCopter:
     def _mode_command(self, mode: int) -> int:
         if mode not in KNOWN_MODES or mode in self.config.refused_modes:
             return mm.RESULT_FAILED
-        if mode in (GUIDED, LOITER, RTL, BRAKE) and not self.has_position:
+        # Like ArduCopter, any mode is allowed while disarmed: the arming checks guard.
+        if mode in (GUIDED, LOITER, RTL, BRAKE) and self.armed and not self.has_position:
             self._text(4, f"Mode change to {mm.mode_name(mode)} failed: requires position")
             return mm.RESULT_FAILED
         self._set_mode(mode)
@@ -365,7 +384,7 @@ class FakeArduCopter:
             self.link.send(msg)
 
     def _text(self, severity: int, text: str) -> None:
-        self._send(mavlink2.MAVLink_statustext_message(severity, text.encode()))
+        self._after_ack.append(mavlink2.MAVLink_statustext_message(severity, text.encode()))
 
     def _send_due(self) -> None:
         if self.now_s >= self._next_heartbeat_s:
@@ -414,14 +433,14 @@ class FakeArduCopter:
 
     def _gps_raw(self, boot_ms: int) -> Any:
         if not self.gps_enabled:
-            return mavlink2.MAVLink_gps_raw_int_message(boot_ms * 1000, 0, 0, 0, 0, *[0] * 4, 0)
+            return mavlink2.MAVLink_gps_raw_int_message(boot_ms * 1000, 1, 0, 0, 0, *[0] * 4, 3)
         sigma = self.config.gps_sigma_m
         noisy = [x + self.rng.gauss(0.0, sigma) for x in self.estimate()]
         lat, lon, alt = self._geodetic(noisy)
+        fix_type, alt_mm = self.config.fix_type, round(alt * 1000)
         return mavlink2.MAVLink_gps_raw_int_message(
-            boot_ms * 1000, 3, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
-            121, 200, 0, 0, 10,
-        )  # fmt: skip
+            boot_ms * 1000, fix_type, round(lat * 1e7), round(lon * 1e7), alt_mm, 121, 200, 0, 0, 10
+        )
 
     def _send_param(self, index: int, reported_index: int) -> None:
         name = self.names[index]

@@ -111,6 +111,14 @@ def test_a_refused_takeoff_then_auto_disarm_arms_again() -> None:
     assert rig.vehicle.ready and rig.copter.airborne
 
 
+def test_the_rc_mode_switch_on_the_ground_only_makes_us_ask_for_guided_again() -> None:
+    rig = flying(FakeConfig(ekf_ready_s=8.0, mode_switch_s=3.0))
+    assert any("switched to STABILIZE on the ground" in n for n in rig.notes)
+    assert [mode for _, mode in rig.copter.record.modes[:3]] == ["GUIDED", "STABILIZE", "GUIDED"]
+    assert rig.copter.record.modes[1][0] == pytest.approx(3.0)
+    assert rig.vehicle.fault is None and rig.copter.mode == GUIDED
+
+
 def test_a_stop_request_ends_preparation_without_error() -> None:
     rig = Rig(FakeConfig(ekf_ready_s=1000.0))
     assert rig.vehicle.prepare(60.0, lambda: rig.wall_s > 2.0) is False

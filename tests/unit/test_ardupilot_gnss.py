@@ -49,7 +49,7 @@ def test_a_jammer_disables_the_sitl_gps_and_the_fixes_stop(
     rig.fly(0.5)
     assert sets_of(rig, switch) == [jammed]
     assert fixes(rig.fly(3.0)) == []
-    assert any("GPS fix lost (fix_type 0)" in n for n in rig.notes)
+    assert any("GPS fix lost (fix_type 1)" in n for n in rig.notes)
     rig.vehicle.sense_rf(jammer(on=False), rig.now_s)
     rig.fly(0.5)
     assert sets_of(rig, switch) == [jammed, clear]
