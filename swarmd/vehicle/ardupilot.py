@@ -24,7 +24,8 @@ mission flies at `altitude_m` above home, a 3-D one at the origin's altitude plu
 `up` (never lower than MIN_ALTITUDE_M above home). SET_POSITION_TARGET_GLOBAL_INT
 (frame 6, type mask 0x0DF8) is sent again every `setpoint_period_s` until arrival.
 `Arrived` comes from GLOBAL_POSITION_INT (the EKF's estimate) within the arrival
-tolerance; a `Fix` from every GPS_RAW_INT with a 3-D fix, in mission ENU.
+tolerance and slower than ARRIVAL_SPEED_M_S; a `Fix` from every GPS_RAW_INT with a
+3-D fix, in mission ENU.
 
 Faults. No HEARTBEAT for `lost_after_s` (or a closed link) is a lost vehicle; a mode
 we did not ask for means a pilot or a failsafe is in charge, and from then on we
@@ -64,6 +65,7 @@ from swarmd.vehicle.rf import Emitter
 Vector = tuple[float, ...]
 MAX_PENDING_FIXES = 64
 FIX_MAX_AGE_S = 1.0  # autopilot seconds
+ARRIVAL_SPEED_M_S = 0.5  # arrived: within the tolerance and no faster than this
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,7 @@ class Estimate:
     relative_alt_m: float
     home_amsl_m: float
     boot_s: float
+    speed_m_s: float  # over the ground and vertical, from its velocity
 
 
 def stderr_note(text: str) -> None:
@@ -293,6 +296,8 @@ class ArduPilotVehicle:
         if self.mode_asked is not None and mode == self.mode_asked:
             self.mode_ours, self.mode_asked = mode, None
             return
+        if self.mode_asked is not None:
+            self.prep.unconfirmed += 1
         if self.mode_ours is None or mode == self.mode_ours or self._fault is not None:
             return
         assert mode is not None
@@ -345,7 +350,8 @@ class ArduPilotVehicle:
         if self.estimate is not None and boot_s + 1.0 < self.estimate.boot_s:
             self.note("the autopilot's clock went back: it rebooted")
             self._anchor = None
-        self.estimate = Estimate(pos, rel_m, alt_m - rel_m, boot_s)
+        speed_m_s = math.hypot(msg.vx, msg.vy, msg.vz) / 100.0
+        self.estimate = Estimate(pos, rel_m, alt_m - rel_m, boot_s, speed_m_s)
 
     def _on_gps(self, msg: MAVLinkMessage) -> None:
         has_fix = msg.fix_type >= mm.GPS_FIX_3D and not (msg.lat == 0 and msg.lon == 0)
@@ -366,7 +372,10 @@ class ArduPilotVehicle:
         if self.estimate is None or self._goal_enu_m is None:
             return False
         distance_m = math.dist(self.estimate.pos_enu_m, self._goal_enu_m)
-        return distance_m <= self.spec.arrival_tolerance_m
+        # Still moving, a copter overshoots the tolerance and settles back (0.5 m in
+        # SITL after a 50 m leg): the measurement starts once it holds its point.
+        slow = self.estimate.speed_m_s <= ARRIVAL_SPEED_M_S
+        return distance_m <= self.spec.arrival_tolerance_m and slow
 
     def clear_goal(self) -> None:
         """Stop sending position targets (the vehicle is being handed to its end mode)."""
@@ -408,4 +417,4 @@ class ArduPilotVehicle:
         self._drift_s = drift_s
         if abs(drift_s) >= self._drift_noted_s:
             self.note(f"the autopilot's clock is {drift_s:+.1f} s off the mission clock")
-            self._drift_noted_s *= 2
+            self._drift_noted_s = 2 * max(self._drift_noted_s, abs(drift_s))

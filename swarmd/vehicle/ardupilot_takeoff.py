@@ -30,6 +30,9 @@ if TYPE_CHECKING:
 SEVERITY_WARNING = 4
 TEXT_REPEAT_S = 30.0  # wall: the same STATUSTEXT is logged again only after this
 MAX_REASONS = 8
+# A mode we asked for that this many HEARTBEATs do not show was changed back (a SITL's
+# RC mode switch, read about a second after boot) or never taken: ask again.
+UNCONFIRMED_HEARTBEATS = 2
 END_MODES = {"land": mm.LAND, "rtl": mm.RTL, "hold": mm.BRAKE}
 END_STATES = {
     mm.LAND: AutopilotState.LANDING,
@@ -66,7 +69,7 @@ class Preparation:
         self.ekf_flags: int | None = None
         self._next_open_s = -math.inf
         self._next_try_s = -math.inf
-        self._asked_at_s = -math.inf
+        self.unconfirmed = 0  # HEARTBEATs since the mode request that do not show it
         self._armed_at_s = -math.inf
         self._texts: list[str] = []  # refusal reasons since the last command went out
         self._noted: dict[str, float] = {}
@@ -279,8 +282,9 @@ class Preparation:
         if v.mode_ours == mm.GUIDED:
             self.stage = Stage.ARM
             self._next_try_s = -math.inf
-        elif v.mode_asked is not None and wall - self._asked_at_s > 2 * v.timing.retry_s:
-            v.mode_asked = None  # accepted, yet no HEARTBEAT shows it: ask again
+        elif v.mode_asked is not None and self.unconfirmed >= UNCONFIRMED_HEARTBEATS:
+            v.mode_asked = None  # accepted, yet HEARTBEATs do not show it: ask again now
+            self._next_try_s = -math.inf
         elif v.mode_asked is None and wall >= self._next_try_s:
             self.ask_mode(mm.GUIDED, wall)
 
@@ -294,7 +298,7 @@ class Preparation:
     def ask_mode(self, mode: int, wall: float) -> None:
         """Ask for `mode`; the vehicle confirms it when a HEARTBEAT shows it."""
         self.v.mode_asked = mode
-        self._asked_at_s = wall
+        self.unconfirmed = 0
         self._submit(f"mode {mm.mode_name(mode)}", mm.set_mode(self._target(), mode), wall)
 
     def _due(self, label: str, wall: float) -> bool:

@@ -114,6 +114,7 @@ class FakeArduCopter:
         self.record = Record()
         self.now_s = 0.0
         self.pos: Vec3 = [0.0, 0.0, 0.0]  # true ENU from home, metres
+        self.velocity: Vec3 = [0.0, 0.0, 0.0]  # over the last step, m/s
         self.target: Vec3 | None = None
         self.mode = STABILIZE
         self.armed = False
@@ -312,6 +313,7 @@ class FakeArduCopter:
             self.target = self.estimate() if self.airborne else None
 
     def _fly(self, dt_s: float) -> None:
+        self.velocity = [0.0, 0.0, 0.0]
         if not self.armed or dt_s <= 0:
             self._auto_disarm()
             return
@@ -350,8 +352,11 @@ class FakeArduCopter:
             self.pos[1] += dn / horizontal * step
         rate = down_m_s if down_m_s is not None else self.config.climb_m_s
         du = goal[2] - est[2]
+        before_u = self.pos[2]
         self.pos[2] += math.copysign(min(abs(du), rate * dt_s), du)
         self.pos[2] = max(self.pos[2], 0.0)
+        east, north = (de / horizontal * step, dn / horizontal * step) if horizontal else (0, 0)
+        self.velocity = [east / dt_s, north / dt_s, (self.pos[2] - before_u) / dt_s]
 
     def _auto_disarm(self) -> None:
         since = self.armed_at_s
@@ -426,9 +431,10 @@ class FakeArduCopter:
             return mavlink2.MAVLink_global_position_int_message(boot_ms, 0, 0, 0, 0, 0, 0, 0, 0)
         est = self.estimate()
         lat, lon, alt = self._geodetic(est)
+        ve, vn, vu = (round(v * 100) for v in self.velocity)  # cm/s, north-east-down
         return mavlink2.MAVLink_global_position_int_message(
             boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
-            round(est[2] * 1000), 0, 0, 0, 0,
+            round(est[2] * 1000), vn, ve, -vu, 0,
         )  # fmt: skip
 
     def _gps_raw(self, boot_ms: int) -> Any:

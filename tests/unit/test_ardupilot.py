@@ -155,6 +155,14 @@ def test_goto_streams_position_targets_at_1_hz_until_arrival() -> None:
     assert rig.copter.pos[2] == pytest.approx(20.0, abs=0.01)
 
 
+def test_arrival_waits_until_the_copter_holds_its_point() -> None:
+    rig = flying()
+    rig.vehicle.goto((40.0, 0.0))
+    rig.fly(10.0, dt_s=0.02, until=lambda events: bool(arrivals(events)))
+    assert rig.copter.pos[0] == pytest.approx(40.0, abs=0.01)  # not 1 m short at 10 m/s
+    assert rig.copter.velocity == [0.0, 0.0, 0.0]
+
+
 def test_fixes_come_from_gps_raw_int_in_the_mission_frame() -> None:
     # The mission origin lies 100 m west and 50 m south of the copter's home.
     home = FakeConfig().home
