@@ -76,8 +76,8 @@ class ArduPilotTiming:
     lost_after_s: float = 3.0
     lost_final_s: float = 30.0  # a lost link that has not come back by then never will
     setpoint_period_s: float = 1.0
-    retry_s: float = 2.0  # between refused mode changes, arming and take-off attempts
-    reopen_s: float = 1.0  # between attempts to open the link
+    retry_s: float = 1.0  # between refused mode changes, arming and take-off attempts
+    reopen_s: float = 0.25  # between attempts to open the link (SITL may not listen yet)
     climb_margin_m: float = 1.0  # airborne within this of the take-off altitude
     position_interval_s: float = 0.2  # autopilot s: GLOBAL_POSITION_INT, GPS_RAW_INT
     status_interval_s: float = 1.0  # autopilot s: SYS_STATUS, EKF_STATUS_REPORT

@@ -52,7 +52,7 @@ def test_a_link_that_cannot_open_is_retried_then_named() -> None:
     rig.vehicle.prep.opener = refuse  # type: ignore[assignment]
     with pytest.raises(VehicleError, match="Connection refused"):
         rig.prepare()
-    assert 3 <= rig.opened <= 4  # once a second until the connect timeout
+    assert 12 <= rig.opened <= 13  # four times a second until the connect timeout
 
 
 @pytest.mark.parametrize(
@@ -82,7 +82,7 @@ def test_guided_then_arm_retried_through_prearm_refusals_then_takeoff_at_once() 
     rig = flying(FakeConfig(ekf_ready_s=20.0, position_s=5.0))
     assert rig.vehicle.autopilot_state is AutopilotState.FLYING and rig.vehicle.ready
     assert (1.0, 4.0) in [p[:2] for p in rig.commands_sent(mm.CMD_DO_SET_MODE)]
-    assert len(rig.commands_sent(mm.CMD_COMPONENT_ARM_DISARM)) >= 5  # every 2 s from ~6 s
+    assert len(rig.commands_sent(mm.CMD_COMPONENT_ARM_DISARM)) >= 10  # every 1 s from ~6 s
     assert any("PreArm: Need Position Estimate" in n for n in rig.notes)
     record = rig.copter.record.commands
     arm_t = next(t for t, c, r in record if c == mm.CMD_COMPONENT_ARM_DISARM and r == 0)
@@ -104,7 +104,7 @@ def test_an_arming_refusal_that_does_not_clear_names_the_reason(refusal: int) ->
 
 
 def test_a_refused_takeoff_then_auto_disarm_arms_again() -> None:
-    rig = flying(FakeConfig(ekf_ready_s=4.0, refuse_takeoffs=2, auto_disarm_s=3.0))
+    rig = flying(FakeConfig(ekf_ready_s=4.0, refuse_takeoffs=2, auto_disarm_s=1.5))
     assert any("disarmed before the take-off completed" in n for n in rig.notes)
     arms = [r for r in rig.copter.record.commands if r[1] == mm.CMD_COMPONENT_ARM_DISARM]
     assert [r for _, _, r in arms].count(mm.RESULT_ACCEPTED) == 2
