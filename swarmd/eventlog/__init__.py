@@ -19,6 +19,8 @@ fields under the names its dataclass (`swarmd.eventlog.records`) gives them:
   evidence_withheld  accused, reason
   aborted            step, reason
   finished           waypoint_enu_m
+  vehicle            state, reason   (an autopilot's state: waiting_ekf, flying, pilot...)
+  position           pos_enu_m   (a point of the flown track; `swarmd.track` says when)
   exit               code, reason, rejections {reason: count}, queue_overflow
 
 Versions. `EventLog` writes a `header` line carrying `SCHEMA_VERSION` each time it
@@ -51,10 +53,12 @@ from swarmd.eventlog.records import (
     Header,
     Membership,
     PhaseChanged,
+    Position,
     Record,
     Reports,
     Revealed,
     Start,
+    VehicleState,
     Withdrew,
     entries_of,
 )
@@ -79,10 +83,12 @@ __all__ = [
     "LogReader",
     "Membership",
     "PhaseChanged",
+    "Position",
     "Record",
     "Reports",
     "Revealed",
     "Start",
+    "VehicleState",
     "Withdrew",
     "entries_of",
     "read_log",

@@ -10,7 +10,7 @@ from typing import ClassVar, TypeVar
 
 from swarmd.core.messages import DroneId
 
-SCHEMA_VERSION = 1  # read only by a reader of the same version: bump on any change
+SCHEMA_VERSION = 2  # read only by a reader of the same version: bump on any change
 Vector = tuple[float, ...]
 Ids = tuple[DroneId, ...]
 Reports = tuple[tuple[DroneId, Vector], ...]  # what a solve was given: (sender, position)
@@ -156,6 +156,24 @@ class Finished(Record):
 
 
 @dataclass(frozen=True)
+class VehicleState(Record):
+    """The autopilot's state changed (an `AutopilotState` value; `reason` says why
+    when it is lost or a pilot took over, and is empty otherwise)."""
+
+    kind = "vehicle"
+    state: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class Position(Record):
+    """Where the vehicle is (its navigation solution): one point of the flown track."""
+
+    kind = "position"
+    pos_enu_m: Vector
+
+
+@dataclass(frozen=True)
 class Exit(Record):
     """The process's exit code and why; refused input counted by reason."""
 
@@ -180,6 +198,8 @@ RECORD_TYPES: tuple[type[Record], ...] = (
     EvidenceWithheld,
     Aborted,
     Finished,
+    VehicleState,
+    Position,
     Exit,
 )
 KINDS: dict[str, type[Record]] = {cls.kind: cls for cls in RECORD_TYPES}

@@ -30,10 +30,13 @@ SAMPLES: dict[type[el.Record], el.Record] = {
     el.EvidenceWithheld: el.EvidenceWithheld(accused=C, reason="bad_signature"),
     el.Aborted: el.Aborted(step=2, reason="too_many_attempts"),
     el.Finished: el.Finished(waypoint_enu_m=(7.0, 8.0)),
+    el.VehicleState: el.VehicleState(state="pilot", reason="the autopilot switched to RTL"),
+    el.Position: el.Position(pos_enu_m=(1.5, -2.0, 30.25)),
     el.Exit: el.Exit(1, "aborted", rejections={"bad_mac": 2, "stale_step": 40},
                      queue_overflow=0),
 }  # fmt: skip
 ENVELOPE = {"t_wall": 1000.0, "t_mission": 3.0, "drone": 1}
+V = el.SCHEMA_VERSION
 
 
 def write(path: Path, records: list[el.Record], drone: int = 1) -> None:
@@ -82,7 +85,8 @@ def test_the_lines_keep_the_documented_names_and_order(tmp_path: Path) -> None:
     write(path, [SAMPLES[el.Start], SAMPLES[el.Excluded], SAMPLES[el.Exit]])
     lines = path.read_text(encoding="utf-8").splitlines()
     assert lines[0] == (
-        '{"t_wall": 1000.0, "t_mission": 0.0, "drone": 1, "event": "header", "schema_version": 1}'
+        '{"t_wall": 1000.0, "t_mission": 0.0, "drone": 1, "event": "header", '
+        f'"schema_version": {V}}}'
     )
     assert lines[1] == (
         '{"t_wall": 1000.0, "t_mission": 0.0, "drone": 1, "event": "start", "mission_id": "m-1",'
@@ -193,11 +197,13 @@ REVEALED = {"step": 0, "attempt": 0}
         (f"{HEADER}\n" + json.dumps(ENVELOPE | {"drone": 2, "event": "revealed", **REVEALED}), 2,
          "drone 2 in the log of drone 1"),
         (line("revealed", **REVEALED), 1,
-         "a 'revealed' record before the header line: not a log of schema version 1"),
-        (line("header", schema_version=0), 1, "schema version 0; this reader reads only version 1"),
-        (line("header", schema_version=2), 1, "schema version 2; this reader reads only version 1"),
-        (f"{HEADER}\n{line('header', schema_version=2)}\n{line('revealed', **REVEALED)}\n", 2,
-         "schema version 2"),
+         f"a 'revealed' record before the header line: not a log of schema version {V}"),
+        (line("header", schema_version=V - 1), 1,
+         f"schema version {V - 1}; this reader reads only version {V}"),
+        (line("header", schema_version=V + 1), 1,
+         f"schema version {V + 1}; this reader reads only version {V}"),
+        (f"{HEADER}\n{line('header', schema_version=V + 1)}\n{line('revealed', **REVEALED)}\n",
+         2, f"schema version {V + 1}"),
         (line("header", schema_version="1"), 1, "field 'schema_version': expected an integer"),
     ],
 )  # fmt: skip
@@ -224,8 +230,8 @@ def test_a_record_after_a_refused_header_is_refused_too() -> None:
     reader = el.LogReader("drone-1.jsonl")
     assert reader.parse(HEADER, 1) is not None
     with pytest.raises(el.LogFormatError):
-        reader.parse(line("header", schema_version=2), 2)
-    with pytest.raises(el.LogFormatError, match="after a header of schema version 2"):
+        reader.parse(line("header", schema_version=V + 1), 2)
+    with pytest.raises(el.LogFormatError, match=f"after a header of schema version {V + 1}"):
         reader.parse(line("revealed", **REVEALED), 3)
     assert reader.parse(HEADER, 4) is not None  # a header of our version: read on
     assert reader.parse(line("revealed", **REVEALED), 5) is not None

@@ -111,8 +111,9 @@ def test_a_killed_writers_half_line_is_counted_not_raised(tmp_path: Path) -> Non
     assert set(log.decisions) == {0, 1}  # everything before it is intact
 
 
+V = el.SCHEMA_VERSION
 HEADER = json.dumps(
-    {"t_wall": 1.0, "t_mission": 0.0, "drone": 0, "event": "header", "schema_version": 1}
+    {"t_wall": 1.0, "t_mission": 0.0, "drone": 0, "event": "header", "schema_version": V}
 )
 
 
@@ -144,12 +145,12 @@ def test_malformed_lines_never_raise(line: str, problem: str) -> None:
 
 def test_a_log_of_another_schema_version_is_refused_line_by_line() -> None:
     log = DroneLog(path="drone-0.jsonl")
-    log.feed_line(HEADER.replace('"schema_version": 1', '"schema_version": 2'))
+    log.feed_line(HEADER.replace(f'"schema_version": {V}', f'"schema_version": {V + 1}'))
     log.feed_line(
         '{"t_wall": 1.0, "t_mission": 0.0, "drone": 0, "event": "membership", "alive": [0]}'
     )
     assert log.bad_lines == 2 and log.lines == 0 and not log.alive
-    assert "schema version 2" in log.problems[0] and "version 2" in log.problems[1]
+    assert f"schema version {V + 1}" in log.problems[0] and f"version {V + 1}" in log.problems[1]
 
 
 def test_a_missing_log_is_an_empty_one(tmp_path: Path) -> None:
