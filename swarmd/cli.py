@@ -4,11 +4,12 @@
            [--zenoh-connect ENDPOINT ...] [--zenoh-listen ENDPOINT] [--mode client|peer]
            [--no-multicast] [--zenoh-config FILE] [--vehicle kinematic|ardupilot]
            [--mavlink URL] [--on-finish land|rtl|hold] [--altitude-m M] [--ready-timeout S]
-           [--log FILE] [--time-scale X] [--start-wait S] [--lease S]
+           [--log FILE] [--time-scale X] [--start-wait S] [--lease S] [--gcs udpout:HOST:PORT]
 
 With an autopilot (`--vehicle ardupilot --mavlink URL`) the vehicle is connected,
 armed and airborne before the drone joins the bus (`swarmd.vehicle.autopilot`), and
 on every way out, the mission's end included, it does what `--on-finish` says.
+With `--gcs` the drone also sends MAVLink telemetry of its own (`swarmd.gcs`).
 
 Exit codes: 0 the mission finished; 1 it aborted (no decision within the retry
 budget); 2 bad usage or input (one line on stderr); 128 + N after signal N (130 for
@@ -37,6 +38,7 @@ from swarmd.errors import ConfigError, SwarmError
 from swarmd.eventlog import EventLog
 from swarmd.hooks import OutgoingHook
 from swarmd.mission import Clue, Manifest, load_clue, load_manifest
+from swarmd.observers import DroneObservers, check_gcs_url
 from swarmd.transport import keys
 from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, ZenohBus, zenoh_config
 from swarmd.vehicle import kinematic as _kinematic  # noqa: F401 - registers 'kinematic'
@@ -79,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--start-wait", type=float, default=30.0, help="wall s to wait for the whole roster"
     )
     p.add_argument("--lease", type=float, default=DEFAULT_LEASE_S, help="zenoh link lease, s")
+    p.add_argument("--gcs", metavar="URL", help="MAVLink telemetry out: udpout:HOST:PORT")
     return p
 
 
@@ -119,6 +122,8 @@ def check_args(args: argparse.Namespace) -> None:
             raise ConfigError(f"{flag} {path}: no such file")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
+    if args.gcs is not None:
+        check_gcs_url(args.gcs)
     if args.log is not None and not args.log.parent.is_dir():
         raise ConfigError(f"--log {args.log}: directory {args.log.parent} does not exist")
 
@@ -146,12 +151,13 @@ def run_drone(
         multicast=False if args.no_multicast else None,
     )
     log = EventLog(args.log, clue.drone_id)
+    observers = DroneObservers.open(me, vehicle, log, manifest.origin, args.gcs)
     autopilot = vehicle if isinstance(vehicle, AutopilotVehicle) else None
     try:
         if autopilot is not None:
             # Airborne before we join: our liveliness token then means "ready to fly".
             caught = catch_signals()  # landing on a signal needs the process alive
-            if not autopilot.prepare(args.ready_timeout, lambda: bool(caught)):
+            if not autopilot.prepare(args.ready_timeout, observers.watch(lambda: bool(caught))):
                 return 128 + caught[0]
         subscriptions = [keys.all_messages(manifest.mission_id)]
         subscriptions += [keys.all_gnss_emitters(manifest.mission_id), *extra_subscriptions]
@@ -171,6 +177,8 @@ def run_drone(
                 log,
                 config=DaemonConfig(time_scale=args.time_scale, start_wait_s=args.start_wait),
                 outgoing=outgoing,
+                on_action=observers.on_action,
+                on_telemetry=observers.on_telemetry,
             )
             return daemon.run(lambda: signals[0] if signals else None).code
         finally:
@@ -179,6 +187,8 @@ def run_drone(
         if autopilot is not None:
             autopilot.finish()  # land, rtl or hold, unless a pilot is in charge
             autopilot.close()
+        observers.on_telemetry(None)  # the end: the on-finish state, the last position
+        observers.close()
         log.close()
 
 

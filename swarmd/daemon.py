@@ -127,10 +127,12 @@ class Daemon:
         clock: Callable[[], float] = time.monotonic,
         rng: Randomness | None = None,
         on_action: Callable[[ev.Action, float], None] | None = None,
+        on_telemetry: Callable[[float], None] | None = None,
     ) -> None:
         self.manifest, self.bus, self.vehicle, self.log = manifest, bus, vehicle, log
         self.config = config or DaemonConfig()
         self.outgoing, self.clock, self.on_action = outgoing, clock, on_action
+        self.on_telemetry = on_telemetry  # called with the mission time on telemetry ticks
         self.me = DroneId(clue.drone_id)
         self.mission = manifest.mission_id
         offsets = tuple(step.offset_enu_m for step in clue.steps)
@@ -418,6 +420,8 @@ class Daemon:
             "t_mission": now,
         }
         self.bus.publish(keys.telemetry(self.mission, self.me), msgpack.packb(report))
+        if self.on_telemetry is not None:
+            self.on_telemetry(now)
 
 
 def _record_of(action: ev.Action, step: int) -> eventlog.Record | None:
