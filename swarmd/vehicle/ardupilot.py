@@ -241,14 +241,16 @@ class ArduPilotVehicle:
 
     def step(self, wall: float) -> None:
         """One non-blocking step at wall-clock reading `wall` (module docstring)."""
-        if self.link is not None:
-            for msg in self.link.receive():
-                self._handle(msg, wall)
-        if self.prep.target is None:
+        if self.link is None:
             return
+        for msg in self.link.receive():
+            self._handle(msg, wall)
         if wall >= self._next_heartbeat_s:
+            # From the start: over `udpout:` the autopilot learns our address from it.
             self.send(mm.heartbeat_gcs())
             self._next_heartbeat_s = wall + self.timing.heartbeat_period_s
+        if self.prep.target is None:
+            return
         self._check_link(wall)
         if self._fault is not None and self._fault.kind == "pilot":
             return  # a pilot or a failsafe is in charge: we command nothing
