@@ -144,7 +144,7 @@ class ArduPilotVehicle:
         self._drift_s: float | None = None
         self._tracked_boot_s: float | None = None
         self._drift_noted_s = 1.0
-        self._early_emitters: list[Emitter] = []
+        self._early_emitters: dict[str, Emitter] = {}  # heard before we were connected
 
     # ---- the Vehicle protocol -------------------------------------------------------------
 
@@ -193,7 +193,7 @@ class ArduPilotVehicle:
 
     def sense_rf(self, emitter: Emitter, now_s: float) -> None:
         if self.prep.simgps is None:
-            self._early_emitters.append(emitter)
+            self._early_emitters[emitter.emitter_id] = emitter
         else:
             self.prep.simgps.sense(emitter)
 
@@ -263,7 +263,7 @@ class ArduPilotVehicle:
             if mm.is_autopilot_heartbeat(msg):
                 self.prep.identify(msg, wall)
                 if self.prep.simgps is not None:
-                    for emitter in self._early_emitters:
+                    for emitter in self._early_emitters.values():
                         self.prep.simgps.sense(emitter)
                     self._early_emitters.clear()
                 self._on_heartbeat(msg, wall)
