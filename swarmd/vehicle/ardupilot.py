@@ -54,6 +54,7 @@ from swarmd.vehicle import mavlink_messages as mm
 from swarmd.vehicle.ardupilot_takeoff import Preparation
 from swarmd.vehicle.autopilot import (
     MIN_ALTITUDE_M,
+    AutopilotClock,
     AutopilotState,
     VehicleFault,
 )
@@ -140,10 +141,7 @@ class ArduPilotVehicle:
         self._next_setpoint_s = -math.inf
         self._fixes: list[tuple[float, Vector]] = []  # (GPS time s, position)
         self._has_3d_fix: bool | None = None
-        self._anchor: tuple[float, float] | None = None  # (mission s, autopilot s)
-        self._drift_s: float | None = None
-        self._tracked_boot_s: float | None = None
-        self._drift_noted_s = 1.0
+        self.autopilot_clock = AutopilotClock(note)
         self._early_emitters: dict[str, Emitter] = {}  # heard before we were connected
 
     # ---- the Vehicle protocol -------------------------------------------------------------
@@ -170,7 +168,8 @@ class ArduPilotVehicle:
         wall = self.clock()
         self._fixes.clear()  # those read outside a poll (preparing) are nobody's
         self.step(wall)
-        self._track_clock(now_s)
+        if self.estimate is not None:
+            self.autopilot_clock.reading(now_s, self.estimate.boot_s)
         if self.prep.simgps is not None:
             self.prep.simgps.update(self._estimate_enu(), now_s)
         if self._fault is not None or not self.prep.ready:
@@ -213,14 +212,12 @@ class ArduPilotVehicle:
 
     @property
     def clock_drift_s(self) -> float | None:
-        return self._drift_s
+        return self.autopilot_clock.drift_s
 
     @property
     def autopilot_time_s(self) -> float | None:
         """Mission seconds by the autopilot's clock (None: not anchored yet)."""
-        if self._anchor is None or self.estimate is None:
-            return None
-        return self._anchor[0] + self.estimate.boot_s - self._anchor[1]
+        return self.autopilot_clock.mission_time_s()
 
     def prepare(self, timeout_s: float, should_stop: Callable[[], bool] = lambda: False) -> bool:
         return self.prep.run(timeout_s, should_stop)
@@ -349,9 +346,6 @@ class ArduPilotVehicle:
         e, n, u = geodetic_to_enu(msg.lat / 1e7, msg.lon / 1e7, alt_m, self.origin)
         pos = (e, n, u) if self.spec.dim == 3 else (e, n)
         boot_s = msg.time_boot_ms / 1000.0
-        if self.estimate is not None and boot_s + 1.0 < self.estimate.boot_s:
-            self.note("the autopilot's clock went back: it rebooted")
-            self._anchor = None
         speed_m_s = math.hypot(msg.vx, msg.vy, msg.vz) / 100.0
         self.estimate = Estimate(pos, rel_m, alt_m - rel_m, boot_s, speed_m_s)
 
@@ -408,15 +402,3 @@ class ArduPilotVehicle:
             )
             rel_alt = MIN_ALTITUDE_M
         return lat, lon, rel_alt
-
-    def _track_clock(self, now_s: float) -> None:
-        if self.estimate is None or self.estimate.boot_s == self._tracked_boot_s:
-            return  # nothing new from the autopilot's clock (or the link is silent)
-        boot_s = self._tracked_boot_s = self.estimate.boot_s
-        if self._anchor is None:
-            self._anchor = (now_s, boot_s)
-        drift_s = (now_s - self._anchor[0]) - (boot_s - self._anchor[1])
-        self._drift_s = drift_s
-        if abs(drift_s) >= self._drift_noted_s:
-            self.note(f"the autopilot's clock is {drift_s:+.1f} s off the mission clock")
-            self._drift_noted_s = 2 * max(self._drift_noted_s, abs(drift_s))

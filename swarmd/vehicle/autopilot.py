@@ -130,3 +130,41 @@ class AutopilotVehicle(Protocol):
 
     def close(self) -> None:
         """Close the link."""
+
+
+@dataclass
+class AutopilotClock:
+    """The autopilot's clock (its time since boot) against the mission clock.
+
+    Anchored at the first reading seen while the mission runs; `drift_s` is mission
+    seconds minus autopilot seconds since then (positive: the autopilot is behind,
+    as a SITL on a loaded machine falls behind its --speedup). `note` hears of the
+    drift each time it doubles (from 1 s). A clock that goes back (a reboot) anchors
+    again."""
+
+    note: Callable[[str], None]
+    anchor: tuple[float, float] | None = None  # (mission s, autopilot s)
+    drift_s: float | None = None
+    _last_boot_s: float | None = None
+    _noted_s: float = 1.0
+
+    def reading(self, now_s: float, boot_s: float) -> None:
+        """The autopilot's time `boot_s`, as seen at mission time `now_s`."""
+        if boot_s == self._last_boot_s:
+            return  # nothing new from the autopilot (or the link is silent)
+        if self._last_boot_s is not None and boot_s + 1.0 < self._last_boot_s:
+            self.note("the autopilot's clock went back: it rebooted")
+            self.anchor = None
+        self._last_boot_s = boot_s
+        if self.anchor is None:
+            self.anchor = (now_s, boot_s)
+        drift_s = self.drift_s = (now_s - self.anchor[0]) - (boot_s - self.anchor[1])
+        if abs(drift_s) >= self._noted_s:
+            self.note(f"the autopilot's clock is {drift_s:+.1f} s off the mission clock")
+            self._noted_s = 2 * max(self._noted_s, abs(drift_s))
+
+    def mission_time_s(self) -> float | None:
+        """Mission seconds by the autopilot's clock at its last reading."""
+        if self.anchor is None or self._last_boot_s is None:
+            return None
+        return self.anchor[0] + self._last_boot_s - self.anchor[1]

@@ -13,7 +13,7 @@ from launcher.planning.plan import PlanRequest, plan_mission, write_mission
 from swarmd.cli import main
 from swarmd.errors import ConfigError
 from swarmd.vehicle import mavlink_messages as mm
-from swarmd.vehicle.autopilot import AutopilotOptions, check_mavlink_url
+from swarmd.vehicle.autopilot import AutopilotClock, AutopilotOptions, check_mavlink_url
 from swarmd.vehicle.mavlink_commands import CommandQueue
 from swarmd.vehicle.mavlink_link import memory_link_pair, split_serial
 from swarmd.vehicle.mavlink_messages import MAVLinkMessage, Target
@@ -164,3 +164,20 @@ def test_a_kinematic_drone_does_not_load_pymavlink() -> None:
     argv = [sys.executable, "-c", code]
     out = subprocess.run(argv, check=False, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr
+
+
+def test_the_autopilot_clock_measures_drift_and_anchors_again_after_a_reboot() -> None:
+    notes: list[str] = []
+    clock = AutopilotClock(notes.append)
+    assert clock.drift_s is None and clock.mission_time_s() is None
+    clock.reading(10.0, 100.0)  # anchored: mission 10 s is autopilot 100 s
+    clock.reading(20.0, 109.0)
+    assert clock.drift_s == pytest.approx(1.0) and clock.mission_time_s() == pytest.approx(19.0)
+    clock.reading(30.0, 117.0)
+    assert clock.drift_s == pytest.approx(3.0)
+    assert notes == [
+        "the autopilot's clock is +1.0 s off the mission clock",
+        "the autopilot's clock is +3.0 s off the mission clock",
+    ]
+    clock.reading(31.0, 2.0)  # it rebooted
+    assert clock.drift_s == 0.0 and "rebooted" in notes[-1]
