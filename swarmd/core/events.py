@@ -91,7 +91,7 @@ class Decided:
     waypoint_enu_m: tuple[float, ...]
     inliers: tuple[DroneId, ...]
     outliers: tuple[DroneId, ...]
-    adopted: bool  # taken from f + 1 matching peer decisions, not solved here
+    adopted: bool  # taken from matching peer decisions (swarmd.core.adoption), not solved here
     reports: Reports = ()
     threshold: int = 0
 
