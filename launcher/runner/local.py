@@ -33,11 +33,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
+from typing import TYPE_CHECKING
 
 from adversary.emitter import emitter_flags
 from swarmd.core.messages import DroneId
 from swarmd.errors import TransportError
 from swarmd.vehicle import rf
+
+if TYPE_CHECKING:
+    from launcher.runner.vehicles import VehicleSetup
 
 TERM_GRACE_S = 3.0
 READY_POLL_S = 0.05
@@ -123,14 +127,17 @@ class Supervisor:
         drone: DroneId | None = None,
         *,
         nice: int = 0,
+        cwd: Path | None = None,
     ) -> Child:
-        """Start `argv` in a new session, stdout and stderr to `out_path`, `nice` lower."""
+        """Start `argv` in a new session (in `cwd`), stdout and stderr to `out_path`,
+        `nice` lower."""
         with out_path.open("ab") as out:
             popen = subprocess.Popen(
                 argv,
                 stdin=subprocess.DEVNULL,
                 stdout=out,
                 stderr=subprocess.STDOUT,
+                cwd=cwd,
                 start_new_session=True,
                 preexec_fn=_child_setup(nice),  # noqa: PLW1509 - the launcher has one thread
             )
@@ -217,6 +224,7 @@ class SwarmSpec:
     drone_nice: int = DRONE_NICE
     zenoh_config: Path | None = None
     emitters: tuple[rf.Emitter, ...] = ()  # GNSS jammers and spoofers, one process each
+    vehicle: VehicleSetup | None = None  # an autopilot per drone, telemetry out (or neither)
     python: str = sys.executable
 
 
@@ -291,6 +299,8 @@ class Swarm:
         ]  # fmt: skip
         if s.zenoh_config is not None:
             argv += ["--zenoh-config", str(s.zenoh_config)]
+        if s.vehicle is not None:
+            argv += s.vehicle.flags(drone)
         out = s.log_dir / f"drone-{int(drone)}.out"
         name = f"drone-{int(drone)}"
         return self.supervisor.spawn(name, role, argv, out, drone, nice=s.drone_nice)
