@@ -2,8 +2,8 @@
 
 Lines are read through the log's one schema (`swarmd.eventlog`). A `DroneLog` folds
 them into what the launcher needs: the drone's decisions, exclusions, abort or finish
-(as `launcher.results.report.DroneRecord` wants them), its pid and exit, and its latest
-phase for live progress.
+(as `launcher.results.report.DroneRecord` wants them), its pid and exit, its latest
+phase and autopilot state for live progress, and the track it flew.
 
 `LogTail` reads a file that is still being written: it keeps its offset and only
 hands over complete lines, so a line caught half-written is read on the next poll.
@@ -57,6 +57,9 @@ class DroneLog:
     exit_reason: str | None = None
     rejections: Counter[str] = field(default_factory=Counter)
     queue_overflow: int = 0
+    vehicle_state: str | None = None  # the autopilot's latest state (None: not an autopilot)
+    vehicle_reason: str = ""
+    track: list[tuple[float, tuple[float, ...]]] = field(default_factory=list)  # (t_mission, pos)
     lines: int = 0
     bad_lines: int = 0
     problems: list[str] = field(default_factory=list)
@@ -88,6 +91,8 @@ class DroneLog:
             handler(self, entry.record)
         if isinstance(entry.record, el.Start):
             self.started_wall = entry.t_wall_s
+        if isinstance(entry.record, el.Position):
+            self.track.append((entry.t_mission_s, entry.record.pos_enu_m))
         if self.drone is None:  # every line names its logger
             self.drone = entry.drone
         self.last_wall = entry.t_wall_s
@@ -157,6 +162,10 @@ def _on_finished(log: DroneLog, r: el.Finished) -> None:
     log.phase = "done"
 
 
+def _on_vehicle(log: DroneLog, r: el.VehicleState) -> None:
+    log.vehicle_state, log.vehicle_reason = r.state, r.reason
+
+
 def _on_membership(log: DroneLog, r: el.Membership) -> None:
     log.alive = frozenset(r.alive)
 
@@ -179,6 +188,7 @@ _HANDLERS: dict[type[el.Record], Callable[[DroneLog, Any], None]] = {
     el.Finished: _on_finished,
     el.Excluded: _on_excluded,
     el.Membership: _on_membership,
+    el.VehicleState: _on_vehicle,
     el.Exit: _on_exit,
 }
 

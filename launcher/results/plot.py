@@ -10,13 +10,15 @@ is a disc of the same radius, so each sphere is drawn as that circle outline.
 Reported points are what the honest drones solved with (the `reports` of their
 decisions and abstentions): honest reporters as dots, liars as red crosses.
 Decisions are stars, black-edged when within the error bound and red when not.
+A `swarm run` adds the tracks the drones flew (their `position` records): thin grey
+lines, red for liars.
 """
 
 from __future__ import annotations
 
 import io
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +35,7 @@ from swarmd.mission import Manifest, Truth
 
 STEP_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:cyan")
 LIAR_COLOUR = "red"
+TRACK_COLOUR = "dimgrey"
 PANEL_IN = 6.0
 DPI = 110
 
@@ -53,6 +56,7 @@ class MissionPlot:
     reports: tuple[tuple[tuple[DroneId, Point], ...], ...]  # per step, distinct reports
     decisions: tuple[tuple[Point, ...], ...]  # per step, honest drones' decisions
     liars: frozenset[DroneId]
+    tracks: tuple[tuple[DroneId, tuple[Point, ...]], ...] = ()  # flown, per drone
 
 
 def build(
@@ -116,9 +120,9 @@ def from_logs(
     lost: frozenset[DroneId] = frozenset(),
     title: str = "",
 ) -> MissionPlot:
-    """The plot of a `swarm run`, from the drones' parsed logs."""
+    """The plot of a `swarm run`, from the drones' parsed logs, with their tracks."""
     honest = {d: log for d, log in logs.items() if d not in liars | lost}
-    return build(
+    picture = build(
         manifest,
         truth,
         {d: log.decisions for d, log in honest.items()},
@@ -126,6 +130,10 @@ def from_logs(
         liars=liars,
         title=title or f"mission {manifest.mission_id}",
     )
+    tracks = tuple(
+        (d, tuple(p for _, p in log.track)) for d, log in sorted(logs.items()) if log.track
+    )
+    return replace(picture, tracks=tracks)
 
 
 def render(plot: MissionPlot, path: Path) -> Path:
@@ -150,6 +158,7 @@ def render(plot: MissionPlot, path: Path) -> Path:
 
 
 def _draw(ax: Axes, plot: MissionPlot, a: int, b: int) -> None:
+    _draw_tracks(ax, plot, a, b)
     for step, (centre, radius) in enumerate(zip(plot.centres_enu_m, plot.radii_m, strict=True)):
         colour = STEP_COLOURS[step % len(STEP_COLOURS)]
         ax.add_patch(Circle((centre[a], centre[b]), radius, fill=False, color=colour, alpha=0.5))
@@ -161,6 +170,20 @@ def _draw(ax: Axes, plot: MissionPlot, a: int, b: int) -> None:
         ax.annotate(f"Q{step}", (q[a], q[b]), textcoords="offset points", xytext=(5, 5))
     _draw_reports(ax, plot, a, b)
     _draw_decisions(ax, plot, a, b)
+
+
+def _draw_tracks(ax: Axes, plot: MissionPlot, a: int, b: int) -> None:
+    honest_label, liar_label = "flown tracks", "liars' tracks"
+    for drone, points in plot.tracks:
+        if len(points) < 2 or len(points[0]) <= b:
+            continue
+        xs, ys = _columns(list(points), a, b)
+        if drone in plot.liars:
+            ax.plot(xs, ys, color=LIAR_COLOUR, lw=0.6, alpha=0.5, label=liar_label)
+            liar_label = "_"
+        else:
+            ax.plot(xs, ys, color=TRACK_COLOUR, lw=0.6, alpha=0.6, label=honest_label)
+            honest_label = "_"
 
 
 def _draw_reports(ax: Axes, plot: MissionPlot, a: int, b: int) -> None:

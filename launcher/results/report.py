@@ -2,12 +2,16 @@
 
 One shape for `swarm sim` and `swarm run`: per step the true waypoint, every honest
 drone's decision (or none) and its error, the inliers and outliers, and exclusions;
-counts of rejected messages by reason; success.
+counts of rejected messages by reason; success. A `swarm run` adds the flown tracks
+(`track_summary`).
 """
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections import Counter
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +27,7 @@ from swarmd.mission import Manifest, Truth
 # Reasons the core drops honest traffic too: a message that arrives after its step or
 # window closed, or a copy seen twice. Counted, but shown apart from real refusals.
 ROUTINE_DROPS = frozenset({"stale_step", "duplicate", "late_commit", "late_reveal"})
+Track = Sequence[tuple[float, tuple[float, ...]]]  # (mission s, ENU position), in order
 
 
 @dataclass(frozen=True)
@@ -103,6 +108,24 @@ def sim_summary(outcome: SimOutcome, config: SimConfig, wall_s: float) -> dict[s
         "wall_time_s": wall_s,
     }
     return summarize(outcome.manifest, outcome.truth, records, outcome.rejections, extra)
+
+
+def track_summary(
+    tracks: Mapping[DroneId, Track], states: Mapping[DroneId, str | None]
+) -> dict[str, Any]:
+    """Per drone: its track's points, the metres it flew, where it started and ended,
+    and its autopilot's last state (None: not an autopilot)."""
+    out: dict[str, Any] = {}
+    for drone, track in sorted(tracks.items()):
+        points = [p for _, p in track]
+        out[str(int(drone))] = {
+            "points": len(points),
+            "flown_m": sum(math.dist(a, b) for a, b in itertools.pairwise(points)),
+            "first_enu_m": list(points[0]) if points else None,
+            "last_enu_m": list(points[-1]) if points else None,
+            "vehicle": states.get(drone),
+        }
+    return out
 
 
 def _step(step: int, manifest: Manifest, truth: Truth, honest: list[DroneRecord]) -> dict[str, Any]:

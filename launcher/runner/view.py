@@ -3,12 +3,15 @@
 Progress counts honest decisions (drones × steps). The status line shows the step
 the swarm is at (the furthest step any honest drone has reached), how many drones
 the honest drones see alive, how many have committed to and decided the current
-step, and every exclusion so far. Rich's own refresh thread is off (we refresh from
-the watch loop), so the launcher has one thread only and can spawn safely.
+step, and every exclusion so far; with autopilots, how many vehicles are in each
+state (waiting for their EKF, armed, flying, landed, lost, a pilot in charge), from
+the drones' `vehicle` records. Rich's own refresh thread is off (we refresh from the
+watch loop), so the launcher has one thread only and can spawn safely.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Mapping
 from types import TracebackType
 
@@ -28,6 +31,7 @@ from swarmd.core.messages import DroneId
 from swarmd.mission import Manifest
 
 COMMITTED = frozenset({"commit", "reveal", "decide", "hold"})
+ALARMING = frozenset({"lost", "pilot"})  # autopilot states: the drone no longer flies for us
 
 
 class ProgressView:
@@ -87,8 +91,11 @@ class ProgressView:
         """One line: roster, commits and decisions this step, exclusions, restarts."""
         honest = [logs[d] for d in self.honest]
         step = current_step(honest, self.manifest.waypoints)
+        vehicles = vehicle_states(logs)
         if step >= self.manifest.waypoints:
-            return f"finished {len(honest)}/{len(honest)}"
+            return " · ".join(p for p in (f"finished {len(honest)}/{len(honest)}", vehicles) if p)
+        if not any(log.started for log in honest) and vehicles:
+            return vehicles  # the autopilots are still getting airborne
         alive = max((len(log.alive) for log in honest if log.started), default=0)
         committed = sum(
             log.step > step or (log.step == step and log.phase in COMMITTED) for log in honest
@@ -107,7 +114,20 @@ class ProgressView:
             parts.append(f"[red]aborted {aborted}[/]")
         if router_restarts:
             parts.append(f"router restarts {router_restarts}")
+        if vehicles:
+            parts.append(vehicles)
         return " · ".join(parts)
+
+
+def vehicle_states(logs: Mapping[DroneId, DroneLog]) -> str:
+    """'flying 4, waiting_ekf 1': every drone's autopilot by state ('' without any);
+    a lost vehicle or a pilot in charge in red."""
+    counts = Counter(log.vehicle_state for log in logs.values() if log.vehicle_state)
+    shown = []
+    for state, count in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])):
+        text = f"{state} {count}"
+        shown.append(f"[red]{text}[/]" if state in ALARMING else text)
+    return ", ".join(shown)
 
 
 def current_step(honest: list[DroneLog], steps: int) -> int:
