@@ -7,6 +7,8 @@ as gone) it compares their decisions with `truth.json`. It writes, under DIR/res
 
   summary.json     the `swarm sim` shape, plus every process's pid and exit code
   processes.json   pids and command lines, written as soon as everything is started
+  tracks.json      every drone's flown track: {"<id>": [[t_mission, e, n(, u)], ...]}
+  sitl/            with --sitl: each SITL instance's directory, drone-<i>/
   logs/            drone-<i>.jsonl (event logs), drone-<i>.out and router.out (stdout/stderr)
   mission.png      the plot (`launcher.results.plot`)
 
@@ -17,6 +19,7 @@ Whatever happens, every process it started is stopped and reaped before it retur
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -35,10 +38,13 @@ from rich.console import Console
 
 from adversary.behaviours import BEHAVIOURS
 from adversary.emitter import load_emitters
+from launcher.cli import run_vehicle
 from launcher.results import plot
 from launcher.results.logs import DroneLog, LogTail
-from launcher.results.report import print_table, summarize
+from launcher.results.report import print_table, summarize, track_summary
 from launcher.runner.local import Child, Interrupted, Supervisor, Swarm, SwarmSpec
+from launcher.runner.sitl import start_sitls
+from launcher.runner.vehicles import VehicleSetup
 from launcher.runner.view import ProgressView
 from swarmd.config import to_mapping, write_json_atomic
 from swarmd.core.messages import DroneId
@@ -47,7 +53,7 @@ from swarmd.mission import Manifest, Truth, load_manifest, load_truth
 
 POLL_S = 0.2
 DEADLINE_MARGIN_S = 30.0
-STALE_RESULTS = ("summary.json", "processes.json", "mission.png")
+STALE_RESULTS = ("summary.json", "processes.json", "mission.png", "tracks.json")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -72,12 +78,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--emitters", type=Path, help="JSON/TOML file of GNSS jammers and spoofers to start"
     )
     parser.add_argument("--json", action="store_true", help="print summary.json instead of a table")
+    run_vehicle.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     invoked = time.monotonic() - _process_age_s()
     manifest, truth = _load(args.mission)
-    spec = swarm_spec(args, manifest)
+    spec = with_vehicles(swarm_spec(args, manifest), args, manifest, truth)
     _fresh_results(spec.log_dir)
     console = Console(stderr=True)
     watch = Watch(manifest, spec, invoked)
@@ -85,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
         with _signals_raise(), Supervisor() as supervisor:
             swarm = Swarm(spec, supervisor)
             watch.swarm = swarm
+            if spec.vehicle is not None and spec.vehicle.sitl is not None:
+                start_sitls(spec.vehicle.sitl, supervisor)  # idle until their drone connects
             swarm.start()
             _write_processes(args.mission, supervisor.children)
             watch.run(_deadline_s(args, manifest, spec), ProgressView(console, manifest, spec))
@@ -133,6 +142,19 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         zenoh_config=args.zenoh_config.resolve() if args.zenoh_config else None,
         emitters=emitters,
     )
+
+
+def with_vehicles(
+    spec: SwarmSpec, args: argparse.Namespace, manifest: Manifest, truth: Truth
+) -> SwarmSpec:
+    """`spec` with the run's vehicles (`launcher.cli.run_vehicle`). An autopilot gets
+    airborne before its drone joins the swarm, so unless told otherwise the drones
+    also wait for each other as long as one may take to get airborne."""
+    setup = run_vehicle.vehicle_setup(args, manifest, truth, args.mission)
+    wait_s = spec.start_wait_s
+    if setup.autopilot and args.start_wait is None:
+        wait_s += setup.ready_timeout_s
+    return dataclasses.replace(spec, vehicle=setup, start_wait_s=wait_s)
 
 
 class Watch:
@@ -201,6 +223,8 @@ def _finish(
         results / "mission.png",
     )
     summary["plot"] = str(picture)
+    tracks = {str(int(d)): [_rounded(t, *p) for t, p in log.track] for d, log in watch.logs.items()}
+    write_json_atomic(results / "tracks.json", tracks)
     write_json_atomic(results / "summary.json", summary)
     if args.json:
         json.dump(summary, sys.stdout, indent=1)
@@ -231,6 +255,10 @@ def run_summary(manifest: Manifest, truth: Truth, watch: Watch, wall_s: float) -
         "wall_time_s": wall_s,
         "mission_time_s": max((t.log.mission_time_s for t in watch.tails.values()), default=0.0),
         "router_restarts": watch.router_restarts,
+        "tracks": track_summary(
+            {d: t.log.track for d, t in watch.tails.items()},
+            {d: t.log.vehicle_state for d, t in watch.tails.items()},
+        ),
         "ended": watch.ended,
         "logs": str(watch.spec.log_dir),
     }
@@ -278,6 +306,7 @@ def _config(spec: SwarmSpec) -> dict[str, Any]:
         "time_scale": spec.time_scale,
         "seed": spec.seed,
         "emitters": [to_mapping(e) for e in spec.emitters],
+        **(spec.vehicle or VehicleSetup()).describe(),
     }
 
 
@@ -289,7 +318,9 @@ def _deadline_s(args: argparse.Namespace, manifest: Manifest, spec: SwarmSpec) -
     attempt = t.measure_window_s + t.commit_timeout_s + t.reveal_timeout_s
     attempt += t.decide_timeout_s + t.retry_hold_s
     per_step = t.fly_timeout_s + attempt * (t.max_retries + 1)
-    return per_step * manifest.waypoints / spec.time_scale + spec.start_wait_s + DEADLINE_MARGIN_S
+    airborne_s = spec.vehicle.ready_timeout_s if spec.vehicle and spec.vehicle.autopilot else 0.0
+    wait_s = spec.start_wait_s + airborne_s + DEADLINE_MARGIN_S
+    return per_step * manifest.waypoints / spec.time_scale + wait_s
 
 
 def _load(directory: Path) -> tuple[Manifest, Truth]:
@@ -343,3 +374,8 @@ def _process_age_s() -> float:
         return max(0.0, uptime - ticks / os.sysconf("SC_CLK_TCK"))
     except (OSError, ValueError, IndexError):
         return 0.0
+
+
+def _rounded(*values: float) -> list[float]:
+    """Millimetres and milliseconds: a track file need not carry float noise."""
+    return [round(v, 3) for v in values]
