@@ -1,11 +1,20 @@
-"""`Round.seen_differently`: its one-comparison fast path agrees with the definition."""
+"""`Round`: its refusals, and `seen_differently`'s one-comparison fast path against the
+definition."""
 
 from __future__ import annotations
 
 from hypothesis import given
 from hypothesis import strategies as st
 
-from swarmd.core.messages import DroneId, envelope_digest, pack_seen
+from swarmd.core.messages import (
+    DroneId,
+    Header,
+    Reveal,
+    commitment_digest,
+    envelope_digest,
+    pack_seen,
+)
+from swarmd.core.reasons import Reason
 from swarmd.core.round import Round
 
 ME = DroneId(0)
@@ -75,3 +84,23 @@ def test_the_fast_path_agrees_with_the_definition(
         seen.append((DroneId(d), digest or envelope_digest(b"other %d" % d)))
     got = r.seen_differently(pack_seen(seen), DroneId(decider), ME)
     assert got == definition(r, seen)
+
+
+def refused(got: Reason | None, documented: str) -> bool:
+    """A refusal is a Reason whose string (in logs, summaries, docs) is `documented`."""
+    return isinstance(got, Reason) and got == documented
+
+
+def test_each_refusal_is_a_reason_with_its_documented_string() -> None:
+    r = Round(0, 0, 0.0)
+    h = Header("m", 0, 0, DroneId(1))
+    pos, nonce = (1.0, 2.0, 3.0), b"\x01" * 16
+    assert refused(r.add_reveal(Reveal(h, pos, nonce), b"e", True), "uncommitted_reveal")
+    assert r.add_commit(DroneId(1), commitment_digest(h, pos, nonce)) is None
+    wrong = Reveal(h, (9.0, 9.0, 9.0), nonce)
+    assert refused(r.add_reveal(wrong, b"e", True), "reveal_mismatch")
+    assert r.add_reveal(Reveal(h, pos, nonce), b"e", True) is None
+    r.freeze(1.0)
+    assert refused(r.add_commit(DroneId(2), b"\x00" * 32), "late_commit")
+    plain = Round(0, 0, 0.0, frozen_at=1.0)
+    assert refused(plain.add_reveal(Reveal(h, pos, b""), b"e", False), "late_reveal")
