@@ -49,7 +49,7 @@ import zenoh
 from launcher import cli
 from launcher.results.provenance import code_state, machine
 from launcher.runner.local import DRONE_NICE, Supervisor, endpoint, free_ports
-from swarmd import codec
+from swarmd import codec, eventlog
 from swarmd.codec import Decoder
 from swarmd.core.messages import DroneId, Header, MessageKind, Reveal
 from swarmd.crypto import MAC_BYTES, PairwiseMacs, Signer
@@ -200,12 +200,12 @@ def consensus_latencies(mission: Path, summary: dict[str, Any]) -> list[float]:
     last: dict[str, dict[tuple[int, int], float]] = {"revealed": {}, "decided": {}}
     honest = [p["drone"] for p in summary["processes"] if p["role"] == "drone"]
     for drone in honest:
-        for line in (mission / "results" / "logs" / f"drone-{drone}.jsonl").open():
-            event = json.loads(line)
-            if event["event"] in last:
-                slot = (event["step"], event["attempt"])
-                seen = last[event["event"]]
-                seen[slot] = max(seen.get(slot, 0.0), event["t_wall"])
+        for entry in eventlog.read_log(mission / "results" / "logs" / f"drone-{drone}.jsonl"):
+            record = entry.record
+            if isinstance(record, eventlog.Revealed | eventlog.Decided):
+                slot = (record.step, record.attempt)
+                seen = last[record.kind]
+                seen[slot] = max(seen.get(slot, 0.0), entry.t_wall_s)
     revealed, decided = last["revealed"], last["decided"]
     return [1000 * (decided[s] - revealed[s]) for s in sorted(decided) if s in revealed]
 

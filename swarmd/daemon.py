@@ -60,6 +60,7 @@ from swarmd.mission import Clue, Manifest, protocol_params
 from swarmd.transport import keys
 from swarmd.transport.base import Bus
 from swarmd.vehicle import rf
+from swarmd.vehicle.autopilot import AutopilotVehicle
 from swarmd.vehicle.base import Vehicle
 
 EXIT_FINISHED = 0
@@ -141,6 +142,8 @@ class Daemon:
         self.decoder = codec.Decoder.from_manifest(manifest)
         self.macs = PairwiseMacs(self.signer, manifest.drone_keys, self.me, self.mission)
         self.roster = self.node.params.roster
+        # Checked once: a runtime Protocol check costs a look-up per member, every turn.
+        self._autopilot = vehicle if isinstance(vehicle, AutopilotVehicle) else None
         self.intake = Intake(self.mission, self.decoder, self.macs, hooked=outgoing is not None)
         self._created_wall = clock()
         self.t0: float | None = None
@@ -262,10 +265,15 @@ class Daemon:
         self._receive_all(self.intake.take_started(), 0.0)
 
     def _check_end(self, wall: float) -> None:
+        fault = None if self._autopilot is None else self._autopilot.fault
         if self.node.phase is Phase.DONE:
             self.status = ExitStatus(EXIT_FINISHED, "finished")
         elif self.node.phase is Phase.ABORTED:
             self.status = ExitStatus(EXIT_ABORTED, "aborted")
+        elif fault is not None and fault.final:
+            # A pilot, a failsafe or a dead link has the vehicle for good: we leave the
+            # swarm (our liveliness token goes with the process), never to fight them.
+            self.status = ExitStatus(EXIT_ABORTED, f"vehicle {fault.kind}: {fault.reason}")
         if self.status is not None:
             self._linger_until = wall + self.config.linger_s
 

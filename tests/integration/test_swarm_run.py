@@ -30,6 +30,7 @@ import pytest
 from adversary import cli as adversary_cli
 from launcher import cli
 from launcher.runner.local import DRONE_NICE
+from swarmd import eventlog
 from tests.integration.conftest import wait_until
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
@@ -56,12 +57,11 @@ def mission_2d(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def log_events(mission: Path, drone: int) -> list[dict[str, Any]]:
+    """A drone's log so far, each line read through the schema (`swarmd.eventlog`)."""
     path = mission / "results" / "logs" / f"drone-{drone}.jsonl"
-    events = []
-    for line in path.read_text().splitlines() if path.exists() else []:
-        with contextlib.suppress(ValueError):
-            events.append(json.loads(line))
-    return events
+    if not path.exists() or b"\n" not in path.read_bytes():
+        return []  # not started, or not one whole line written yet
+    return [eventlog.to_json(entry) for entry in eventlog.read_log(path)]
 
 
 def at_step(mission: Path, drone: int, step: int, phase: str) -> bool:

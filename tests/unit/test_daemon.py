@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import random
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,7 +33,8 @@ from swarmd.hooks import HookOutput, Post
 from swarmd.replay import replay
 from swarmd.transport import keys
 from swarmd.vehicle import rf
-from swarmd.vehicle.base import VehicleSpec, spec_for
+from swarmd.vehicle.autopilot import AutopilotState, AutopilotVehicle, VehicleFault
+from swarmd.vehicle.base import VehicleEvent, VehicleSpec, spec_for
 from swarmd.vehicle.kinematic import KinematicVehicle
 
 TIME_SCALE = 20.0
@@ -118,7 +119,7 @@ def make_daemon(
 ) -> Daemon:
     manifest, clue = planned.manifest, planned.clues[drone]
     spec = spec_for(manifest, drone, seed=drone)
-    vehicle = KinematicVehicle(spec, random.Random(drone))
+    vehicle = kwargs.pop("vehicle", None) or KinematicVehicle(spec, random.Random(drone))
     log = EventLog(log_dir / f"drone-{drone}.jsonl", drone, wall_clock=network.clock)
     config = kwargs.pop("config", DaemonConfig(time_scale=TIME_SCALE, start_wait_s=5.0))
     return Daemon(
@@ -475,3 +476,50 @@ def test_vehicle_spec_comes_from_the_manifest(planned: PlannedMission) -> None:
         sigma_m=planned.manifest.sigma_m,
         seed=9,
     )
+
+
+class TakenOverVehicle(KinematicVehicle):
+    """A kinematic vehicle with the autopilot extension, whose pilot takes over at
+    mission time `takeover_s` (`swarmd.vehicle.autopilot.AutopilotVehicle`)."""
+
+    ready = True
+    autopilot_state = AutopilotState.FLYING
+    clock_drift_s = None
+
+    def __init__(self, spec: VehicleSpec, rng: random.Random, takeover_s: float) -> None:
+        super().__init__(spec, rng)
+        self.takeover_s, self.polled_s = takeover_s, 0.0
+
+    def poll(self, now_s: float) -> list[VehicleEvent]:
+        self.polled_s = now_s
+        return [] if self.fault is not None else super().poll(now_s)
+
+    @property
+    def fault(self) -> VehicleFault | None:
+        if self.polled_s < self.takeover_s:
+            return None
+        return VehicleFault("pilot", "mode LOITER, not ours", final=True)
+
+    def prepare(self, timeout_s: float, should_stop: Callable[[], bool]) -> bool:
+        return True
+
+    def finish(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_vehicle_taken_over_for_good_takes_the_drone_out_of_the_swarm(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    daemons = [make_daemon(planned, network, i, log_dir) for i in range(4)]
+    spec = spec_for(planned.manifest, 4, seed=4)
+    pilot = TakenOverVehicle(spec, random.Random(4), takeover_s=3.0)
+    assert isinstance(pilot, AutopilotVehicle)
+    daemons.append(make_daemon(planned, network, 4, log_dir, vehicle=pilot))
+    statuses = fly(daemons, network.clock)
+    assert statuses[4] == ExitStatus(1, "vehicle pilot: mode LOITER, not ours")
+    assert {statuses[i] for i in range(4)} == {ExitStatus(0, "finished")}
+    [exit_record] = events(log_dir, 4, "exit")
+    assert exit_record["reason"].startswith("vehicle pilot")
