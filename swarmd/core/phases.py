@@ -48,6 +48,8 @@ from typing import NamedTuple
 
 
 class Phase(enum.Enum):
+    """Where a drone is in the current step (see the theory of operation above)."""
+
     FLY = "fly"
     MEASURE = "measure"
     COMMIT = "commit"
@@ -89,7 +91,8 @@ class Trigger(enum.Enum):
 
 
 class Effect(enum.Enum):
-    """What a transition does (`Node._apply`), besides changing the phase."""
+    """What a transition does besides changing the phase: run by `swarmd.core.effects`,
+    or by the node itself for the `NODE_EFFECTS`."""
 
     BEGIN_STEP = "begin_step"  # attempt 0 of this step: a fresh round; fly to its point
     NEXT_STEP = "next_step"  # step + 1, then BEGIN_STEP
@@ -111,6 +114,8 @@ class Effect(enum.Enum):
 
 
 class Transition(NamedTuple):
+    """One entry of the table: the phase that follows, and the effects, in order."""
+
     next: Phase
     effects: tuple[Effect, ...]
 

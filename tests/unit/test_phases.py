@@ -6,6 +6,10 @@ real node in tests/unit/test_node.py.
 
 from __future__ import annotations
 
+import ast
+from pathlib import Path
+
+import swarmd.core
 from swarmd.core.phases import (
     NODE_EFFECTS,
     TERMINAL,
@@ -75,3 +79,25 @@ def test_every_withdrawal_names_its_reason() -> None:
     withdrawing = {t for (_, t), v in TRANSITIONS.items() if Effect.WITHDRAW in v.effects}
     assert withdrawing == set(WITHDRAW_REASONS)
     assert set(WITHDRAW_REASONS.values()) == {"unreachable", "no_fix", "late"}
+
+
+def phase_assignments(path: Path) -> list[str]:
+    """The functions in `path` that assign an attribute named `phase`."""
+    found = []
+    for function in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if not isinstance(function, ast.FunctionDef):
+            continue
+        for node in ast.walk(function):
+            targets = node.targets if isinstance(node, ast.Assign) else []
+            targets += [node.target] if isinstance(node, ast.AugAssign | ast.AnnAssign) else []
+            names = [t for target in targets for t in ast.walk(target)]
+            if any(isinstance(t, ast.Attribute) and t.attr == "phase" for t in names):
+                found.append(f"{path.name}:{function.name}")
+    return found
+
+
+def test_only_node_fire_sets_the_phase() -> None:
+    core = Path(swarmd.core.__file__).parent
+    found = [f for path in sorted(core.glob("*.py")) for f in phase_assignments(path)]
+    # IllegalTransitionError keeps the phase it was raised in, as a field.
+    assert sorted(found) == ["node.py:_fire", "phases.py:__init__"]
