@@ -144,6 +144,8 @@ class Daemon:
         self.roster = self.node.params.roster
         # Checked once: a runtime Protocol check costs a look-up per member, every turn.
         self._autopilot = vehicle if isinstance(vehicle, AutopilotVehicle) else None
+        self._ap_reading: tuple[float, float] | None = None  # (wall, autopilot s)
+        self._ap_now_s = 0.0  # the latest mission time given, with an autopilot
         self.intake = Intake(self.mission, self.decoder, self.macs, hooked=outgoing is not None)
         self._created_wall = clock()
         self.t0: float | None = None
@@ -243,8 +245,26 @@ class Daemon:
         return self.node.rejections + Counter({Reason.STALE_STEP: self.intake.stale_dropped})
 
     def mission_time(self, wall: float) -> float:
-        """Mission seconds at wall-clock reading `wall` (0 until the mission starts)."""
-        return 0.0 if self.t0 is None else (wall - self.t0) * self.config.time_scale
+        """Mission seconds at wall-clock reading `wall` (0 until the mission starts).
+
+        With an autopilot that keeps time (a SITL behind its --speedup on a loaded
+        machine), mission time follows the autopilot's clock: its last reading, plus
+        the wall time since then at the time scale, never going back. The deadlines
+        are then the vehicle's own: a flight that takes the autopilot 10 s is not cut
+        short because the host's clock ran 8 % faster."""
+        if self.t0 is None:
+            return 0.0
+        now = (wall - self.t0) * self.config.time_scale
+        if self._autopilot is None:
+            return now
+        ap_s = self._autopilot.autopilot_time_s
+        if ap_s is not None:
+            if self._ap_reading is None or ap_s != self._ap_reading[1]:
+                self._ap_reading = (wall, ap_s)
+            read_wall, read_s = self._ap_reading
+            now = read_s + (wall - read_wall) * self.config.time_scale
+        self._ap_now_s = max(self._ap_now_s, now)
+        return self._ap_now_s
 
     # ---- start and end ----------------------------------------------------------------------
 

@@ -120,6 +120,11 @@ class AutopilotVehicle(Protocol):
         """Mission seconds minus autopilot seconds since the mission started (None:
         no timestamp yet); positive when the autopilot runs slower than the mission."""
 
+    @property
+    def autopilot_time_s(self) -> float | None:
+        """Mission seconds by the autopilot's clock at its last reading (None: none yet).
+        The daemon's mission clock follows it (`swarmd.daemon.Daemon.mission_time`)."""
+
     def prepare(self, timeout_s: float, should_stop: Callable[[], bool]) -> bool:
         """Connect, take off, and return True once `ready`; False if `should_stop()`
         became true first. Raises VehicleError (with the autopilot's reason) when the

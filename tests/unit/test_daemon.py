@@ -8,6 +8,7 @@ Nothing sleeps and nothing touches a socket: a whole mission runs in about a sec
 from __future__ import annotations
 
 import json
+import math
 import random
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -486,6 +487,10 @@ class TakenOverVehicle(KinematicVehicle):
     autopilot_state = AutopilotState.FLYING
     clock_drift_s = None
 
+    @property
+    def autopilot_time_s(self) -> float | None:
+        return None  # keeps no time: the daemon runs on the host's clock
+
     def __init__(self, spec: VehicleSpec, rng: random.Random, takeover_s: float) -> None:
         super().__init__(spec, rng)
         self.takeover_s, self.polled_s = takeover_s, 0.0
@@ -523,3 +528,36 @@ def test_a_vehicle_taken_over_for_good_takes_the_drone_out_of_the_swarm(
     assert {statuses[i] for i in range(4)} == {ExitStatus(0, "finished")}
     [exit_record] = events(log_dir, 4, "exit")
     assert exit_record["reason"].startswith("vehicle pilot")
+
+
+class SlowAutopilot(TakenOverVehicle):
+    """An autopilot whose clock runs at half the mission rate (a SITL behind its
+    --speedup), read once a mission second."""
+
+    def __init__(self, spec: VehicleSpec, rng: random.Random) -> None:
+        super().__init__(spec, rng, takeover_s=math.inf)
+
+    @property
+    def autopilot_time_s(self) -> float | None:
+        return None if self.polled_s < 1.0 else float(int(self.polled_s)) / 2
+
+
+def test_mission_time_follows_the_autopilots_clock_and_never_goes_back(
+    planned: PlannedMission, network: FakeNetwork, log_dir: Path
+) -> None:
+    vehicle = SlowAutopilot(spec_for(planned.manifest, 0, seed=0), random.Random(0))
+    daemon = make_daemon(planned, network, 0, log_dir, vehicle=vehicle)
+    daemon.t0 = network.clock.now
+    start = daemon.t0
+
+    def at(wall_s: float) -> float:
+        now = daemon.mission_time(start + wall_s / TIME_SCALE)
+        vehicle.poll(now)
+        return now
+
+    assert at(0.5) == pytest.approx(0.5)  # no reading yet: the host's clock
+    assert at(4.0) == pytest.approx(4.0)
+    # The autopilot says 2 s (it read 4 s at half rate): mission time follows it.
+    assert at(4.0) == pytest.approx(4.0)  # not back to 2 s
+    assert at(10.0) == pytest.approx(8.0)  # 2 s + the 6 s since, at the time scale
+    assert at(30.0) < 30.0 - 10.0
