@@ -4,8 +4,10 @@ Its sub-packages are layers. A layer imports only from the layers below it (and 
 `swarmd` and `adversary`), never from one beside or above it:
 
     cli                   the `swarm` command, one module per sub-command
-    study     runner      the campaign study; swarms as real processes (local, live view)
-    results               drone logs, summary.json, the mission plot, provenance
+    study     runner      the campaign study; swarms as real processes or containers (local,
+                          compose, fault schedules, live view)
+    results   deploy      drone logs, summary.json, the mission plot, provenance; docker,
+                          the offline image, netem inside a container
     simulation  planning  the in-process simulator; the planner and its certificate
 
 So no engine imports a CLI module, and the simulator and the planner know nothing of

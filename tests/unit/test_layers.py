@@ -39,6 +39,7 @@ LAUNCHER_LAYERS = {
     "study": 2,
     "runner": 2,
     "results": 1,
+    "deploy": 1,
     "simulation": 0,
     "planning": 0,
 }

@@ -1,0 +1,1 @@
+"""Containers: the Docker and compose tools, the offline image, the in-container netem."""
