@@ -24,6 +24,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"endpoint to listen on, repeatable (default {DEFAULT_LISTEN})",
     )
     parser.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="another router to join (a router per site), repeatable",
+    )
+    parser.add_argument(
         "--zenoh-config", type=Path, help="zenoh JSON5 config, passed through (its keys win)"
     )
     parser.add_argument(
@@ -35,6 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     config = router_config(
         args.listen or [DEFAULT_LISTEN],
+        connect=args.connect,
         config_file=args.zenoh_config,
         lease_s=args.lease,
         multicast=False if args.no_multicast else None,

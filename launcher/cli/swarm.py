@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("launcher.cli.run", "fly a planned mission as real processes over Zenoh"),
     "sim": ("launcher.cli.sim", "fly a planned mission in the in-process simulator"),
     "experiment": ("launcher.cli.experiment", "run a study (e.g. the paper's Fig. 9 campaign)"),
+    "deploy": ("launcher.cli.deploy", "build the container image; write a mission's compose file"),
     "router": ("launcher.cli.router", "run a Zenoh router (no zenohd needed) until SIGINT/SIGTERM"),
 }
 

@@ -21,13 +21,20 @@ STOP_POLL_S = 0.2
 def router_config(
     listen: Sequence[str],
     *,
+    connect: Sequence[str] = (),
     config_file: Path | None = None,
     lease_s: float = DEFAULT_LEASE_S,
     multicast: bool | None = None,
 ) -> ZenohConfig:
-    """The router's config: `zenoh_config` in router mode (same precedence rules)."""
+    """The router's config: `zenoh_config` in router mode (same precedence rules);
+    `connect` lists other routers to join, for a swarm spread over sites."""
     return zenoh_config(
-        "router", listen=listen, config_file=config_file, lease_s=lease_s, multicast=multicast
+        "router",
+        listen=listen,
+        connect=connect,
+        config_file=config_file,
+        lease_s=lease_s,
+        multicast=multicast,
     )
 
 

@@ -1,0 +1,105 @@
+"""`swarm deploy build` and `swarm deploy compose DIR`: the image and the compose file.
+
+    swarm deploy build [--rebuild] [--base IMAGE] [--json]
+    swarm deploy compose DIR [--zombies F --strategy S --emitters FILE --faults FILE]
+                             [--out FILE] [--image TAG] [flags of `swarm run`]
+
+`build` makes `geoswarm:<version>` (launcher.deploy.image): from a registry's
+Python base where one answers, else from a debootstrapped Debian base that it builds
+once and caches (`--rebuild` builds the base again). It prints which base it used,
+how long it took and the image's size.
+
+`compose` writes DIR/deploy/docker-compose.yml (launcher.runner.compose), which
+`docker-compose -f DIR/deploy/docker-compose.yml up` (or `docker compose`) runs by
+hand: a router, one container per drone, the zombies and the emitters, with each
+clue given to its own drone alone and the logs in DIR/results/logs as `swarm run`
+writes them (docs/deploy.md).
+
+Exit: 0 done, 1 the build or docker failed, 2 bad usage or input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from adversary.behaviours import BEHAVIOURS
+from launcher.cli import run as run_cli
+from launcher.deploy.docker import DeployError, docker_missing
+from launcher.deploy.image import ensure_image
+from launcher.runner import compose as compose_file
+from launcher.runner.faults import load_schedule
+from swarmd.config import to_mapping
+from swarmd.errors import ConfigError
+
+EXIT_FAILED = 1
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="deploy_command", required=True, metavar="ACTION")
+    build = sub.add_parser("build", help="build the geoswarm image (offline if need be)")
+    build.add_argument("--rebuild", action="store_true", help="rebuild the Debian base too")
+    build.add_argument("--base", help="build on this base image instead of choosing one")
+    build.add_argument("--json", action="store_true", help="print the build report as JSON")
+    build.set_defaults(deploy_handler=_build)
+    write = sub.add_parser("compose", help="write DIR/deploy/docker-compose.yml")
+    write.add_argument("mission", type=Path, help="mission directory written by `swarm plan`")
+    write.add_argument("--zombies", type=int, default=0, help="compromised insiders")
+    write.add_argument("--strategy", default="collude", choices=sorted(BEHAVIOURS))
+    write.add_argument("--from-step", type=int, default=0, help="step from which zombies lie")
+    write.add_argument("--seed", type=int, default=0, help="picks the zombies; seeds their lies")
+    write.add_argument("--time-scale", type=float, default=10.0, help="mission s per wall s")
+    write.add_argument("--start-wait", type=float, help="wall s the drones wait for each other")
+    write.add_argument("--lease", type=float, default=1.0, help="zenoh link lease, wall s")
+    write.add_argument("--zenoh-config", type=Path, help="zenoh JSON5 config for every service")
+    write.add_argument("--emitters", type=Path, help="JSON/TOML file of GNSS emitters")
+    write.add_argument("--faults", type=Path, help="fault schedule it must be able to carry out")
+    write.add_argument("--out", type=Path, help="default DIR/deploy/docker-compose.yml")
+    write.add_argument("--image", help="image tag (default geoswarm:<version>)")
+    write.set_defaults(deploy_handler=_compose)
+
+
+def run(args: argparse.Namespace) -> int:
+    handler = args.deploy_handler
+    try:
+        code: int = handler(args)
+    except DeployError as err:
+        print(f"swarm deploy: error: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    return code
+
+
+def _build(args: argparse.Namespace) -> int:
+    missing = docker_missing()
+    if missing is not None:
+        raise DeployError(f"cannot build: {missing}")
+    report = ensure_image(_say, rebuild=args.rebuild, base=args.base)
+    if args.json:
+        json.dump(to_mapping(report), sys.stdout, indent=1)
+        print()
+    else:
+        state = f"built in {report.build_s:.0f} s" if report.built else "already up to date"
+        print(f"{report.tag}: {state}, {report.size_bytes / 1e6:.0f} MB, base {report.base}")
+    return 0
+
+
+def _compose(args: argparse.Namespace) -> int:
+    manifest, _ = run_cli._load(args.mission)
+    args.topology, args.timeout = "router", None  # the flags `swarm_spec` reads and we lack
+    spec = run_cli.swarm_spec(args, manifest)
+    schedule = load_schedule(args.faults, manifest, runner="containers") if args.faults else None
+    if args.out is not None and args.out.is_dir():
+        raise ConfigError(f"--out {args.out} is a directory")
+    plan = compose_file.ComposePlan.create(
+        spec, manifest, schedule, image=args.image or compose_file.default_image()
+    )
+    out = compose_file.write(plan, args.out)
+    print(f"compose file: {out}")
+    print(f"run it:       {' '.join(compose_file.up_command(out))}")
+    return 0
+
+
+def _say(line: str) -> None:
+    print(f"swarm deploy: {line}", file=sys.stderr, flush=True)
