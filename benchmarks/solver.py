@@ -119,7 +119,7 @@ def gnss_noise(
     rng: np.random.Generator, sigma_m: float, shape: Sequence[int], clip: bool
 ) -> FloatArray:
     noise = rng.normal(scale=sigma_m, size=tuple(shape))
-    if clip:  # as in tests/unit/test_solver_safety.py: |noise| ≤ 2σ
+    if clip:  # as in tests/unit/swarmd/core/test_solver_safety.py: |noise| ≤ 2σ
         norm = np.linalg.norm(noise, axis=1, keepdims=True)
         noise *= np.minimum(1.0, 2.0 * sigma_m / np.maximum(norm, 1e-12))
     return np.asarray(noise)

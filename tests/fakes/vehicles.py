@@ -50,6 +50,7 @@ class PlacedAutopilot(PlacedVehicle):
     fault: VehicleFault | None = None
     ready: bool = False
     clock_drift_s: float | None = None
+    autopilot_time_s: float | None = None
 
     def prepare(self, timeout_s: float, should_stop: Callable[[], bool]) -> bool:
         return self.ready

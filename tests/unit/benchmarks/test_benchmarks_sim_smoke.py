@@ -16,7 +16,7 @@ from typing import Any
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "sim.py"
+SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "sim.py"
 LEVELS = ["budget", "budget+1", "paper_bound", "majority"]
 OUTCOMES = {"success", "fake", "aborted"}
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "solver.py"
+SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "solver.py"
 CELL_KEYS = {"n", "d", "f", "m_star", "threshold", "steps", "solve_ms", "rates", "error_correct_m"}
 
 

@@ -37,7 +37,7 @@ from swarmd.core.messages import (
 )
 from swarmd.errors import MissionError
 from swarmd.mission import MANIFEST_FORMAT, Manifest, Origin, StepPublic, Timing
-from tests.unit.codec_cases import (
+from tests.unit.swarmd.codec_cases import (
     ACCUSED,
     KINDS,
     MISSION,
@@ -182,7 +182,7 @@ def test_encode_refuses_what_no_decoder_accepts(message: Message) -> None:
 
 def test_benchmark_prints_its_figures(capsys: pytest.CaptureFixture[str]) -> None:
     # Loaded by path: `benchmarks/` need not be a package for the script to be checked.
-    script = Path(__file__).resolve().parents[2] / "benchmarks" / "codec.py"
+    script = Path(__file__).resolve().parents[3] / "benchmarks" / "codec.py"
     assert runpy.run_path(str(script))["main"](["--drones", "11", "--repeat", "1"]) == 0
     figures = json.loads(capsys.readouterr().out)["messages"]
     assert set(figures) == {"reveal", "decide"}

@@ -11,7 +11,7 @@ from swarmd.codec_fields import Reason
 from swarmd.core.messages import DroneId
 from swarmd.crypto import MAC_BYTES, PairwiseMacs
 from swarmd.errors import MissionError, PeerMisbehaved
-from tests.unit.codec_cases import MISSION, OUTSIDER, SIGNERS, N, decoder, reveal
+from tests.unit.swarmd.codec_cases import MISSION, OUTSIDER, SIGNERS, N, decoder, reveal
 
 KEYS = [s.public_hex for s in SIGNERS[:N]]
 MACS = [PairwiseMacs(SIGNERS[i], KEYS, i, MISSION) for i in range(N)]

@@ -19,7 +19,7 @@ from swarmd.core.messages import (
     MessageKind,
 )
 from swarmd.errors import PeerMisbehaved
-from tests.unit.codec_cases import (
+from tests.unit.swarmd.codec_cases import (
     CONFLICTS,
     KINDS,
     MISSION,

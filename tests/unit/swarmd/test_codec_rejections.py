@@ -16,7 +16,7 @@ from swarmd.codec import (
     MAX_MESSAGE_BYTES,
     Reason,
 )
-from tests.unit.codec_cases import (
+from tests.unit.swarmd.codec_cases import (
     MISSION,
     OUTSIDER,
     SIGNERS,

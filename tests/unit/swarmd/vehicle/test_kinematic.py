@@ -199,7 +199,7 @@ def test_rf_decode_raises_only_its_own_error(raw: bytes) -> None:
 
 
 def test_benchmark_prints_its_figures(capsys: pytest.CaptureFixture[str]) -> None:
-    script = Path(__file__).resolve().parents[2] / "benchmarks" / "vehicle.py"
+    script = Path(__file__).resolve().parents[4] / "benchmarks" / "vehicle.py"
     main = runpy.run_path(str(script))["main"]
     assert main(["--legs", "1"]) == 0
     figures = json.loads(capsys.readouterr().out)
