@@ -191,7 +191,8 @@ class SITLPlan:
     def argv(self, drone: DroneId) -> list[str]:
         """Instance `drone`'s command line (module docstring)."""
         i = int(drone)
-        home = ",".join(f"{x:.8f}".rstrip("0").rstrip(".") for x in self.homes[i])
+        lat, lon, alt, heading = self.homes[i]
+        home = f"{lat:.7f},{lon:.7f},{alt:.2f},{heading:g}"  # 1 cm is plenty
         defaults = f"{self.defaults},{self.work_dir / OVERLAY_NAME}"
         return [
             str(self.binary), "-w", "-I", str(i), "--sysid", str(i + 1),

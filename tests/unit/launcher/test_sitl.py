@@ -132,7 +132,7 @@ def test_the_command_line_and_the_parameter_overlay(tmp_path: Path) -> None:
     )  # fmt: skip
     assert plan.argv(DroneId(1)) == [
         str(binary), "-w", "-I", "1", "--sysid", "2", "--model", "+", "--speedup", "10",
-        "--home", "46.25,6.75,401.5,0",
+        "--home", "46.2500000,6.7500000,401.50,0",
         "--defaults", f"/p/copter.parm,{tmp_path}/results/sitl/geoswarm.parm",
     ]  # fmt: skip
     assert plan.directory(DroneId(1)) == tmp_path / "results" / "sitl" / "drone-1"
