@@ -39,6 +39,7 @@ ENV_BINARY = "GEOSWARM_ARDUCOPTER"
 VEHICLES = ("kinematic", "ardupilot")
 SOURCES = ("sitl", "mavlink_base", "mavlink_map")
 AUTOPILOT_ONLY = (*SOURCES, "sitl_defaults", "on_finish", "altitude_m", "ready_timeout")
+DESTS = ("vehicle", *AUTOPILOT_ONLY, "gcs")  # every flag this module adds, by its dest
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -128,4 +129,4 @@ def _check_numbers(args: argparse.Namespace) -> None:
         raise ConfigError(f"--ready-timeout must be a positive number, got {timeout}")
 
 
-__all__ = ["ENV_BINARY", "add_arguments", "vehicle_setup"]
+__all__ = ["DESTS", "ENV_BINARY", "add_arguments", "vehicle_setup"]
