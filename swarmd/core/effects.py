@@ -3,7 +3,7 @@
 `Node._fire` sets the phase, then runs the entry's effects in order. `apply` runs one
 effect: it updates the node's state and returns the actions it causes. The three
 effects that feed the node further input, and so may fire further triggers (SOLVE,
-TRY_ADOPT, REPLAY_HELD), are the node's own and are not handled here.
+TRY_ADOPT), are the node's own and are not handled here.
 """
 
 from __future__ import annotations

@@ -35,15 +35,21 @@ from swarmd.core.phases import (
     Phase,
     PollNotSettledError,
     Trigger,
+    UnplacedMessageError,
 )
 from swarmd.core.placement import Placement, placement
 from swarmd.core.randomness import Randomness
 from swarmd.core.reasons import Reason
 from swarmd.core.round import Round
 
-__all__ = ["BUFFER_PER_DRONE", "IllegalTransitionError", "Node", "Phase", "PollNotSettledError"]
+__all__ = [
+    "IllegalTransitionError",
+    "Node",
+    "Phase",
+    "PollNotSettledError",
+    "UnplacedMessageError",
+]
 
-BUFFER_PER_DRONE = 16  # messages held for a later step or attempt, per roster member
 # Each pass of `_poll` fires a transition or stops, and deadlines count from `now`, so a
 # drain settles in a handful of passes; more means a loop that never settles.
 MAX_POLL_PASSES = 16
@@ -72,7 +78,6 @@ class Node:
     strikes: Counter[DroneId] = field(default_factory=Counter)
     rejections: Counter[Reason] = field(default_factory=Counter)
     records: dict[evidence.Slot, evidence.Record] = field(default_factory=dict)
-    pending: list[ev.Received] = field(default_factory=list)
     arrived: bool = False  # at this step's target
     solved_with: tuple[ev.Reports, int] = ((), 0)  # last solve's reports and threshold
     _out: list[ev.Action] = field(default_factory=list)
@@ -139,7 +144,7 @@ class Node:
         elif isinstance(event, ev.Membership):
             self.alive = event.alive & self.params.roster
 
-    def _on_received(self, event: ev.Received, *, recorded: bool = False) -> None:
+    def _on_received(self, event: ev.Received) -> None:
         msg = event.message
         sender = msg.header.sender
         if sender == self.me:
@@ -147,11 +152,10 @@ class Node:
         if sender in self.excluded:
             self.rejections[Reason.EXCLUDED_SENDER] += 1
             return
-        if not recorded:
-            stopped = evidence.take(self, msg, event.envelope, direct=not event.relayed)
-            if stopped is not None:
-                self._out += stopped  # a duplicate, or an equivocation proved
-                return
+        stopped = evidence.take(self, msg, event.envelope, direct=not event.relayed)
+        if stopped is not None:
+            self._out += stopped  # a duplicate, or an equivocation proved
+            return
         if event.relayed:
             return  # only ever evidence
         where = placement(msg, self.step, self.attempt, self.left_decision is not None)
@@ -162,7 +166,7 @@ class Node:
         elif where is Placement.LEFT:
             self._out += effects.answer(self, msg.header.attempt)  # a peer asks for ours
         elif where is Placement.LATER:
-            self._hold_for_later(event)
+            raise UnplacedMessageError(f"{msg.header} at step {self.step}, attempt {self.attempt}")
         else:
             self.rejections[where] += 1
 
@@ -235,8 +239,6 @@ class Node:
                 self._solve(now)
             elif effect is Effect.TRY_ADOPT:
                 self._try_adopt(now)
-            elif effect is Effect.REPLAY_HELD:
-                self._replay_pending(now)
             else:
                 self._out += effects.apply(self, effect, firing)
 
@@ -298,17 +300,6 @@ class Node:
     def _count(self, reason: Reason | None) -> None:
         if reason is not None:
             self.rejections[reason] += 1
-
-    def _hold_for_later(self, event: ev.Received) -> None:
-        if len(self.pending) >= BUFFER_PER_DRONE * self.params.drones:
-            self.rejections[Reason.BUFFER_FULL] += 1
-            return
-        self.pending.append(event)
-
-    def _replay_pending(self, now: float) -> None:
-        waiting, self.pending = self.pending, []
-        for event in waiting:
-            self._on_received(ev.Received(now, event.message, event.envelope), recorded=True)
 
     def _flush(self) -> list[ev.Action]:
         out, self._out = self._out, []

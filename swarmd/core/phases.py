@@ -109,7 +109,6 @@ class Effect(enum.Enum):
     SEND_DECIDE = "send_decide"  # send our decision now: there is no next point to wait for
     FINISH = "finish"  # fly to Q_{K-1}; Finished
     RETRY = "retry"  # attempt + 1, a fresh round
-    REPLAY_HELD = "replay_held"  # place again the messages held for a later step or attempt
     ABORT = "abort"  # Aborted; fly back to launch
 
 
@@ -132,6 +131,11 @@ class PollNotSettledError(RuntimeError):
     """Our own bug: the phase conditions kept firing at one `now` without settling."""
 
 
+class UnplacedMessageError(RuntimeError):
+    """Our own bug: the shell fed a message for a later step or attempt, which is the
+    shell's to hold until the node gets there (`swarmd.intake`)."""
+
+
 WITHDRAW_REASONS = {
     Trigger.FLY_DEADLINE: "unreachable",
     Trigger.HOLD_OVER_AWAY: "unreachable",
@@ -139,12 +143,12 @@ WITHDRAW_REASONS = {
     Trigger.LATE: "late",
 }
 
-# The effects the node runs itself: they feed it input (a replayed reveal can freeze the
-# commit set, a solve ends in its outcome, an adoption moves on), so they may fire a
-# further trigger. Each comes last in its entry; the others are `swarmd.core.effects`.
-NODE_EFFECTS = frozenset({Effect.SOLVE, Effect.TRY_ADOPT, Effect.REPLAY_HELD})
+# The effects the node runs itself: they feed it input (a solve ends in its outcome, an
+# adoption moves on), so they may fire a further trigger. Each comes last in its entry;
+# the others are `swarmd.core.effects`.
+NODE_EFFECTS = frozenset({Effect.SOLVE, Effect.TRY_ADOPT})
 
-_NEXT = (Effect.RECORD_DECISION, Effect.LEAVE_STEP, Effect.NEXT_STEP, Effect.REPLAY_HELD)
+_NEXT = (Effect.RECORD_DECISION, Effect.LEAVE_STEP, Effect.NEXT_STEP)
 _LAST = (Effect.RECORD_DECISION, Effect.LEAVE_STEP, Effect.SEND_DECIDE, Effect.FINISH)
 
 
@@ -158,7 +162,7 @@ def _adoption(phase: Phase) -> dict[tuple[Phase, Trigger], Transition]:
 
 TRANSITIONS: dict[tuple[Phase, Trigger], Transition] = {
     # FLY: on the way to this step's point
-    (Phase.FLY, Trigger.START): Transition(Phase.FLY, (Effect.BEGIN_STEP, Effect.REPLAY_HELD)),
+    (Phase.FLY, Trigger.START): Transition(Phase.FLY, (Effect.BEGIN_STEP,)),
     (Phase.FLY, Trigger.ARRIVED): Transition(Phase.MEASURE, (Effect.RELEASE_DECIDE,)),
     (Phase.FLY, Trigger.FLY_DEADLINE): Transition(
         Phase.COMMIT, (Effect.WITHDRAW, Effect.RELEASE_DECIDE)
@@ -170,7 +174,6 @@ TRANSITIONS: dict[tuple[Phase, Trigger], Transition] = {
             Effect.RELEASE_DECIDE,
             Effect.LEAVE_STEP,
             Effect.NEXT_STEP,
-            Effect.REPLAY_HELD,
         ),
     ),
     (Phase.FLY, Trigger.LAST_STEP): Transition(
@@ -211,9 +214,7 @@ TRANSITIONS: dict[tuple[Phase, Trigger], Transition] = {
     (Phase.DECIDE, Trigger.RETRIES_SPENT): Transition(Phase.ABORTED, (Effect.ABORT,)),
     **_adoption(Phase.DECIDE),
     # HOLD: waiting to retry the step
-    (Phase.HOLD, Trigger.HOLD_OVER): Transition(Phase.MEASURE, (Effect.RETRY, Effect.REPLAY_HELD)),
-    (Phase.HOLD, Trigger.HOLD_OVER_AWAY): Transition(
-        Phase.COMMIT, (Effect.RETRY, Effect.WITHDRAW, Effect.REPLAY_HELD)
-    ),
+    (Phase.HOLD, Trigger.HOLD_OVER): Transition(Phase.MEASURE, (Effect.RETRY,)),
+    (Phase.HOLD, Trigger.HOLD_OVER_AWAY): Transition(Phase.COMMIT, (Effect.RETRY, Effect.WITHDRAW)),
     **_adoption(Phase.HOLD),
 }

@@ -33,7 +33,13 @@ from swarmd.core.messages import (
     envelope_digest,
     pack_seen,
 )
-from swarmd.core.node import IllegalTransitionError, Node, Phase, PollNotSettledError
+from swarmd.core.node import (
+    IllegalTransitionError,
+    Node,
+    Phase,
+    PollNotSettledError,
+    UnplacedMessageError,
+)
 from swarmd.core.params import ProtocolParams
 from swarmd.core.phases import TRANSITIONS, Trigger
 from swarmd.core.reasons import Reason
@@ -744,15 +750,17 @@ def test_decisions_for_the_step_we_left_are_still_checked_for_equivocation() -> 
 # ---- steps and attempts ------------------------------------------------------------------------
 
 
-def test_stale_and_future_steps_are_rejected_and_the_next_step_is_held() -> None:
+def test_stale_and_future_steps_are_rejected_and_the_next_step_is_the_shells_to_hold() -> None:
     node = make_node()
     node.handle(rx(1.0, commit(3, step=2, pos=FAR)))
     assert rejected(node, "future_step") == 1
-    node.handle(rx(1.1, commit(4, step=1)))  # one step ahead: held, not rejected
-    assert node.pending and not rejected(node, "stale_step")
+    # One step ahead belongs to the shell's intake (swarmd.intake holds it): fed to
+    # the node, it is our own bug.
+    with pytest.raises(UnplacedMessageError):
+        node.handle(rx(1.1, commit(4, step=1)))
     node.handle(rx(1.2, decide(1)))
-    node.handle(rx(1.3, decide(2)))  # adopt: on to step 1, where the held commit lands
-    assert node.step == 1 and DroneId(4) in node.round.commits
+    node.handle(rx(1.3, decide(2)))  # adopt: on to step 1
+    assert node.step == 1
     node.handle(rx(2.0, commit(3, step=0)))
     assert rejected(node, "stale_step") == 1
 
@@ -769,13 +777,11 @@ def test_older_attempts_are_stale_but_their_decisions_still_count() -> None:
     assert of_type(actions, ev.Decided)
 
 
-def test_a_later_attempt_is_held_until_we_retry() -> None:
+def test_a_later_attempt_is_the_shells_to_hold() -> None:
     node = make_node()
-    node.handle(rx(1.0, commit(3, attempt=1)))
-    assert node.pending and DroneId(3) not in node.round.commits
-    run_until_hold(node)
-    node.handle(ev.Tick(node.phase_since + PARAMS.retry_hold_s))
-    assert node.attempt == 1 and DroneId(3) in node.round.commits
+    with pytest.raises(UnplacedMessageError):
+        node.handle(rx(1.0, commit(3, attempt=1)))
+    assert DroneId(3) not in node.round.commits
 
 
 def run_until_hold(node: Node) -> None:

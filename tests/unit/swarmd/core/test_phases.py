@@ -1,7 +1,7 @@
 """The transition table itself (`swarmd.core.phases`): its shape, read as data.
 
 That every entry is reachable, and that an unlisted one raises, is driven through a
-real node in tests/unit/test_node.py.
+real node in tests/unit/swarmd/core/test_node.py.
 """
 
 from __future__ import annotations
