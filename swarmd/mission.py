@@ -198,11 +198,26 @@ def validate_manifest(m: Manifest) -> None:
     _check(m.tolerance_m > 0, "tolerance_m must be positive")
     _check(m.fault_budget >= 0 and m.slack >= 0, "fault_budget and slack must be non-negative")
     _check(m.threshold == m.fault_budget + m.m_star + 1, "threshold must be fault_budget+m_star+1")
+    _check_timing(m.timing)
     for s, step in enumerate(m.steps):
         _check_vector(step.direction, m.dim, f"steps[{s}].direction")
         norm = math.sqrt(sum(x * x for x in step.direction))
         _check(abs(norm - 1.0) < 1e-6, f"steps[{s}].direction must be a unit vector")
         _check(m.dim <= step.m_star <= m.m_star, f"steps[{s}].m_star must be in [dim, m_star]")
+
+
+def _check_timing(t: Timing) -> None:
+    """Deadlines and tolerances a drone can run on: a zero deadline would make its core
+    fire transitions without end at one instant, a NaN one never."""
+    for f in fields(t):
+        value = getattr(t, f.name)
+        if f.name in ("max_retries", "strike_limit"):
+            low = 0 if f.name == "max_retries" else 1
+            _check(value >= low, f"timing.{f.name} must be at least {low}, got {value}")
+        elif f.name in ("reveal_delay_s", "retry_hold_s"):
+            _check(0 <= value < math.inf, f"timing.{f.name} must be finite and >= 0, got {value}")
+        else:
+            _check(0 < value < math.inf, f"timing.{f.name} must be finite and > 0, got {value}")
 
 
 def _load(cls: type[T], path: Path) -> T:
