@@ -4,12 +4,15 @@ drone's system id and its position on WGS-84, and say what the core decided."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import pymap3d
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from launcher.planning.plan import PlanRequest, plan_mission, write_mission
+from swarmd import cli as swarmd_cli
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
 from swarmd.errors import ConfigError
@@ -119,3 +122,14 @@ def test_an_autopilot_reports_no_position_until_airborne() -> None:
     vehicle.autopilot_state = AutopilotState.FLYING
     gcs.on_telemetry(None)
     assert of_type(parse(sent), "GLOBAL_POSITION_INT")
+
+
+def test_swarmd_refuses_a_bad_gcs_url_with_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    write_mission(tmp_path, plan_mission(PlanRequest(drones=5, dim=2, seed=3, waypoints=2)))
+    argv = ["--manifest", str(tmp_path / "manifest.json")]
+    argv += ["--clue", str(tmp_path / "clues" / "drone-0.json"), "--gcs", "tcp:127.0.0.1:14550"]
+    assert swarmd_cli.main(argv) == 2
+    said = "--gcs tcp:127.0.0.1:14550: expected udpout:HOST:PORT, where the GCS listens"
+    assert capsys.readouterr().err == f"swarmd: error: {said}\n"
