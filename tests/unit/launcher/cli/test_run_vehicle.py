@@ -20,7 +20,7 @@ from launcher.runner.vehicles import READY_TIMEOUT_S, VehicleSetup
 from swarmd.core.messages import DroneId
 from swarmd.errors import ConfigError
 from swarmd.mission import load_manifest, load_truth
-from tests.unit.launcher.test_sitl import fake_tree
+from tests.unit.launcher.runner.test_sitl import fake_tree
 
 DRONES = 5
 
