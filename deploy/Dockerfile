@@ -15,29 +15,30 @@ RUN if ! command -v tc >/dev/null || ! command -v iptables >/dev/null; then \
         && rm -rf /var/lib/apt/lists/*; \
     fi
 
-# The venv is built in a stage of its own, so that the wheels copied in (and pip)
-# stay out of the final image.
-FROM runtime AS venv
+# The dependencies are installed in a stage of their own, so that the wheels copied
+# in stay out of the final image, and its venv is reused until their pins change.
+FROM runtime AS deps
 RUN python3 -m venv /opt/geoswarm
-# Dependencies first: this layer is reused until their pinned versions change.
 COPY wheels/deps/ /tmp/wheels/deps/
 RUN /opt/geoswarm/bin/pip install --no-index --no-cache-dir --disable-pip-version-check \
-        /tmp/wheels/deps/*.whl
-# The project (with the compiled solver kernels), without its plotting dependency.
-COPY wheels/app/ /tmp/wheels/app/
-RUN /opt/geoswarm/bin/pip install --no-index --no-deps --no-cache-dir \
-        --disable-pip-version-check /tmp/wheels/app/*.whl \
-    && /opt/geoswarm/bin/python -c \
-        "import swarmd.core.search_kernels as k; assert k.COMPILED, 'no compiled kernels'" \
-    && /opt/geoswarm/bin/pip uninstall --yes --quiet pip setuptools
+        /tmp/wheels/deps/*.whl \
+    && /opt/geoswarm/bin/pip uninstall --yes --quiet setuptools
 
 FROM runtime
-COPY --from=venv /opt/geoswarm /opt/geoswarm
+COPY --from=deps /opt/geoswarm /opt/geoswarm
 # A fixed non-root uid: the launcher gives this uid (or the host user's) each
 # drone's clue and log file (docs/deploy.md, "Secrets and files").
 RUN groupadd --gid 10001 geoswarm \
     && useradd --uid 10001 --gid 10001 --no-create-home --home-dir /nonexistent \
         --shell /usr/sbin/nologin geoswarm
+# The project last (with the compiled solver kernels, without its plotting
+# dependency): a change to the code rebuilds only this small layer.
+COPY wheels/app/ /tmp/wheels/app/
+RUN /opt/geoswarm/bin/pip install --no-index --no-deps --no-cache-dir \
+        --disable-pip-version-check /tmp/wheels/app/*.whl \
+    && rm -rf /tmp/wheels \
+    && /opt/geoswarm/bin/python -c \
+        "import swarmd.core.search_kernels as k; assert k.COMPILED, 'no compiled kernels'"
 
 ENV PATH=/opt/geoswarm/bin:$PATH \
     PYTHONDONTWRITEBYTECODE=1 \

@@ -12,6 +12,10 @@ as gone) it compares their decisions with `truth.json`. It writes, under DIR/res
   logs/            drone-<i>.jsonl (event logs), drone-<i>.out and router.out (stdout/stderr)
   mission.png      the plot (`launcher.results.plot`)
 
+`--faults FILE` applies a fault schedule (kill, freeze, restart here; see
+launcher.runner.faults) and summary.json records each fault as applied and undone.
+`--containers` flies the same mission in containers (launcher.cli.run_containers).
+
 Exit: 0 success, 1 failed or aborted mission, 2 bad input, 128 + N after signal N.
 Whatever happens, every process it started is stopped and reaped before it returns.
 """
@@ -42,6 +46,8 @@ from launcher.cli import run_vehicle
 from launcher.results import plot
 from launcher.results.logs import DroneLog, LogTail
 from launcher.results.report import print_table, summarize, track_summary
+from launcher.runner.fault_actions import LocalFaults
+from launcher.runner.faults import Scheduler, load_schedule, swarm_progress
 from launcher.runner.local import Child, Interrupted, Supervisor, Swarm, SwarmSpec
 from launcher.runner.sitl import start_sitls
 from launcher.runner.vehicles import VehicleSetup
@@ -78,13 +84,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--emitters", type=Path, help="JSON/TOML file of GNSS jammers and spoofers to start"
     )
     parser.add_argument("--json", action="store_true", help="print summary.json instead of a table")
+    parser.add_argument("--containers", action="store_true", help="one container per drone")
+    parser.add_argument("--faults", type=Path, help="JSON fault schedule (docs/deploy.md)")
     run_vehicle.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.containers:
+        from launcher.cli import run_containers  # it imports this module
+
+        return run_containers.run(args)
     invoked = time.monotonic() - _process_age_s()
     manifest, truth = _load(args.mission)
     spec = with_vehicles(swarm_spec(args, manifest), args, manifest, truth)
+    schedule = load_schedule(args.faults, manifest, runner="local") if args.faults else None
     _fresh_results(spec.log_dir)
     console = Console(stderr=True)
     watch = Watch(manifest, spec, invoked)
@@ -96,6 +109,9 @@ def run(args: argparse.Namespace) -> int:
                 start_sitls(spec.vehicle.sitl, supervisor)  # idle until their drone connects
             swarm.start()
             _write_processes(args.mission, supervisor.children)
+            if schedule is not None:
+                watch.faults = Scheduler(schedule, LocalFaults(swarm))
+                watch.faults.start()
             watch.run(_deadline_s(args, manifest, spec), ProgressView(console, manifest, spec))
     except Interrupted as stop:
         watch.ended = "interrupted"
@@ -170,6 +186,7 @@ class Watch:
         self.ended = "exited"
         self.router_restarts = 0
         self.frozen: set[DroneId] = set()  # drones stopped (SIGSTOP) when the watch ended
+        self.faults: Scheduler | None = None  # the --faults schedule, once started
 
     def log_of(self, child: Child) -> DroneLog | None:
         return None if child.drone is None else self.tails[child.drone].log
@@ -196,6 +213,9 @@ class Watch:
         assert self.swarm is not None
         for tail in self.tails.values():
             tail.poll()
+        if self.faults is not None:
+            honest = [t.log for d, t in self.tails.items() if d not in self.spec.zombies]
+            self.faults.tick(swarm_progress([(g.step, g.phase, g.finished) for g in honest]))
         if self.swarm.tend() is not None:
             self.router_restarts += 1
         if self.startup_s is None and all(t.log.started for t in self.tails.values()):
@@ -203,7 +223,8 @@ class Watch:
 
     def _over(self) -> bool:
         assert self.swarm is not None
-        return all(c.returncode is not None or c.frozen() for c in self.swarm.drones.values())
+        gone = all(c.returncode is not None or c.frozen() for c in self.swarm.drones.values())
+        return gone and not (self.faults is not None and self.faults.revives())
 
     def final(self) -> None:
         for tail in self.tails.values():
@@ -255,6 +276,7 @@ def run_summary(manifest: Manifest, truth: Truth, watch: Watch, wall_s: float) -
         "wall_time_s": wall_s,
         "mission_time_s": max((t.log.mission_time_s for t in watch.tails.values()), default=0.0),
         "router_restarts": watch.router_restarts,
+        "faults": [] if watch.faults is None else watch.faults.report(),
         "tracks": track_summary(
             {d: t.log.track for d, t in watch.tails.items()},
             {d: t.log.vehicle_state for d, t in watch.tails.items()},

@@ -194,13 +194,16 @@ class FaultActions(Protocol):
 
 @dataclass
 class FaultRecord:
-    """One fault's history, as summary.json reports it (times from the run's start)."""
+    """One fault's history, as summary.json reports it (`_at_s`: seconds from the
+    run's start; `_wall_s`: epoch seconds, the clock of the drones' logs)."""
 
     index: int
     fault: Fault
     applied_at_s: float | None = None
     applied_step: int | None = None
     undone_at_s: float | None = None
+    applied_wall_s: float | None = None  # epoch seconds, to line up with the drones' logs
+    undone_wall_s: float | None = None
     detail: str = ""
     error: str | None = None
 
@@ -212,6 +215,8 @@ class FaultRecord:
             "applied_at_s": self.applied_at_s,
             "applied_step": self.applied_step,
             "undone_at_s": self.undone_at_s,
+            "applied_wall_s": self.applied_wall_s,
+            "undone_wall_s": self.undone_wall_s,
             "detail": self.detail,
             "error": self.error,
         }
@@ -224,6 +229,7 @@ class Scheduler:
     schedule: Schedule
     actions: FaultActions
     clock: Callable[[], float] = time.monotonic
+    wall_clock: Callable[[], float] = time.time
     started_at: float | None = None
     records: list[FaultRecord] = field(default_factory=list)
 
@@ -289,9 +295,9 @@ class Scheduler:
             record.error = f"{'undo' if undo else 'apply'}: {err}"
             return
         if undo:
-            record.undone_at_s = now_s
+            record.undone_at_s, record.undone_wall_s = now_s, self.wall_clock()
         else:
-            record.applied_at_s = now_s
+            record.applied_at_s, record.applied_wall_s = now_s, self.wall_clock()
             record.applied_step = None if progress is None else progress[0]
         record.detail = "; ".join(d for d in (record.detail, detail) if d)
 

@@ -1,0 +1,98 @@
+"""`swarm run --containers`: a mission in containers flies as it does locally, each
+drone holds its own clue alone as a non-root user, and the run always tears down.
+
+About 3 minutes on a 2-core machine once the image is built (the first test of the
+session builds it: about 3 minutes cold, seconds when it is up to date).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.docker.conftest import (
+    Runs,
+    assert_safe,
+    copy_mission,
+    log_entries,
+    plan,
+    project_left,
+)
+from tests.integration.conftest import wait_until
+
+pytestmark = [pytest.mark.docker, pytest.mark.timeout(1800)]
+
+START_S = 180.0
+
+
+@pytest.fixture(scope="module")
+def zombie_mission(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """9 drones, d = 3, 3 waypoints, fault budget 2 (certified), as `swarm demo` plans."""
+    return plan(tmp_path_factory.mktemp("m9"), drones=9, dim=3, waypoints=3, faults=2, seed=5)
+
+
+def test_nine_drones_with_two_zombies_fly_as_they_do_locally(
+    zombie_mission: Path, tmp_path: Path, runs: Runs
+) -> None:
+    mission = copy_mission(zombie_mission, tmp_path / "containers")
+    code, summary = runs.start(mission, "--zombies", "2", "--strategy", "collude").finish()
+    assert code == 0, summary["outcome"]
+    assert summary["success"] and summary["config"]["runner"] == "containers"
+    assert len(summary["liars"]) == 2 and summary["honest_finished"] == 7
+    assert_safe(summary)
+    drones = [p for p in summary["processes"] if p["drone"] is not None]
+    assert len(drones) == 9 and all(p["exit_code"] == 0 for p in drones)
+    assert all("pid" not in p and p["container"] for p in summary["processes"])
+    addresses = [p["addresses"][0] for p in drones]
+    assert len(set(addresses)) == 9  # each drone its own host on the project network
+    assert (mission / "results" / "mission.png").stat().st_size > 10_000
+    assert "router listening on" in (mission / "results" / "logs" / "router.out").read_text()
+
+    local = copy_mission(zombie_mission, tmp_path / "local")
+    argv = [sys.executable, "-m", "launcher.cli", "run", str(local), "--json"]
+    argv += ["--time-scale", "20", "--zombies", "2", "--strategy", "collude"]
+    done = subprocess.run(argv, capture_output=True, timeout=600, check=False)
+    there = json.loads((local / "results" / "summary.json").read_text())
+    assert done.returncode == 0 and there["success"]
+    assert there["liars"] == summary["liars"] and there["honest_total"] == summary["honest_total"]
+    for here_step, local_step in zip(summary["steps"], there["steps"], strict=True):
+        assert here_step["decided"] == local_step["decided"] == 7
+
+
+def test_each_drone_reads_its_own_clue_alone_and_sigterm_tears_down(
+    zombie_mission: Path, tmp_path: Path, runs: Runs
+) -> None:
+    mission = copy_mission(zombie_mission, tmp_path / "sigterm")
+    run = runs.start(mission)
+    wait_until(
+        lambda: any(e["event"] == "start" for e in log_entries(mission, 0)), START_S, "drone 0"
+    )
+    containers = {p["name"]: p["container"] for p in run.processes()}
+
+    def inside(service: str, *argv: str) -> str:
+        done = subprocess.run(["docker", "exec", containers[service], *argv],
+                              capture_output=True, text=True, check=True)  # fmt: skip
+        return done.stdout.strip()
+
+    assert inside("drone-3", "ls", "/run/secrets") == "drone-3-clue"
+    assert inside("drone-3", "id", "-u") != "0"
+    assert json.loads(inside("drone-3", "cat", "/run/secrets/drone-3-clue"))["drone_id"] == 3
+    assert inside("router", "sh", "-c", "ls /run/secrets 2>/dev/null || true") == ""
+    assert "drone-3.jsonl" in inside("drone-3", "ls", "/logs")
+    assert inside("drone-4", "ls", "/logs") == "drone-4.jsonl"  # no other drone's log
+
+    os.killpg(run.popen.pid, signal.SIGTERM)
+    code, summary = run.finish()
+    assert code == 128 + signal.SIGTERM
+    assert summary["ended"] == "interrupted" and not summary["success"]
+    project = run.project()
+    assert project is not None and project_left(project) == []
+    assert summary["teardown"]["left_behind"] == []
+    stopped = [p for p in summary["processes"] if p["stopped_by_launcher"]]
+    assert {p["name"] for p in stopped} >= {"router", "drone-3"}
