@@ -139,10 +139,13 @@ def test_a_jammer_reaches_the_simulated_gps(flight: Flight) -> None:
     flight.poll_until(lambda e: any(isinstance(x, ev.Fix) for x in e), "a fix")
     flight.vehicle.sense_rf(Emitter("j", "jam", (0.0, 0.0), 50.0), flight.now_s())
     flight.poll_until(lambda _: not flight.copter().gps_enabled, "SIM_GPS1_ENABLE = 0")
-    time.sleep(0.3)
-    flight.vehicle.poll(flight.now_s())  # what was on the way before the switch
-    time.sleep(1.0)  # ten GPS_RAW_INT periods of the stand-in
-    assert [e for e in flight.vehicle.poll(flight.now_s()) if isinstance(e, ev.Fix)] == []
+    flight.poll_until(lambda _: any("fix lost" in n for n in flight.notes), "a report, no fix")
+    start = flight.vehicle.autopilot_time_s
+    assert start is not None
+    ten_periods = flight.poll_until(
+        lambda _: (flight.vehicle.autopilot_time_s or 0.0) >= start + 2.0, "ten GPS periods"
+    )
+    assert [e for e in ten_periods if isinstance(e, ev.Fix)] == []
 
 
 def test_a_sitl_falling_behind_is_measured() -> None:
