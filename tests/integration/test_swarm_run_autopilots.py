@@ -156,14 +156,40 @@ def gone(pid: int) -> bool:
     return False
 
 
-def all_ports_free() -> bool:
+def socket_inodes(port: int) -> set[str]:
+    """The inodes of the sockets bound to local `port` (TCP or UDP, IPv4)."""
+    inodes = set()
+    for table in ("/proc/net/tcp", "/proc/net/udp"):
+        for row in Path(table).read_text().splitlines()[1:]:
+            fields = row.split()
+            if int(fields[1].rsplit(":", 1)[1], 16) == port:
+                inodes.add(fields[9])
+    return inodes
+
+
+def holders_in(directory: Path, ports: list[int]) -> list[str]:
+    """Processes working under `directory` (ours: each SITL runs in its own) that hold
+    one of `ports`. A port held by someone else's run on this machine is not ours."""
+    inodes = {i for port in ports for i in socket_inodes(port)}
+    found = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        with contextlib.suppress(OSError):
+            if not Path(os.readlink(proc / "cwd")).is_relative_to(directory):
+                continue
+            held = {os.readlink(fd) for fd in (proc / "fd").iterdir()}
+            if {f"socket:[{i}]" for i in inodes} & held:
+                found.append(f"pid {proc.name}")
+    return found
+
+
+def no_port_held_by_us(mission: Path) -> bool:
+    ports = []
     for i in range(DRONES):
         tcp, udp = sitl.ports_of(DroneId(i))
-        if not all(sitl.port_free(p, socket.SOCK_STREAM) for p in tcp):
-            return False
-        if not sitl.port_free(udp, socket.SOCK_DGRAM):
-            return False
-    return True
+        ports += [*tcp, udp]
+    return holders_in(mission / "results", ports) == []
 
 
 @pytest.mark.integration
@@ -185,7 +211,7 @@ def test_swarm_run_starts_one_sitl_per_drone_and_flies_it(
         assert alt == pytest.approx(homes[i][2], abs=0.01)
     assert len(sitl_pids(mission)) == DRONES
     assert all(gone(pid) for pid in sitl_pids(mission))
-    assert all_ports_free()
+    assert no_port_held_by_us(mission)
 
 
 @pytest.mark.integration
@@ -202,6 +228,7 @@ def test_a_signal_or_a_timeout_leaves_no_sitl_and_no_held_port(
         wait_until(lambda: log.is_file() and '"flying"' in log.read_text(), 120.0, "a flight")
         pids = sitl_pids(mission)
         assert len(pids) == DRONES and not any(gone(pid) for pid in pids)
+        assert not no_port_held_by_us(mission)  # the check sees the running instances' ports
         if how != "timeout":
             proc.send_signal(getattr(signal, how))
         code = proc.wait(timeout=120)
@@ -212,5 +239,5 @@ def test_a_signal_or_a_timeout_leaves_no_sitl_and_no_held_port(
     expected = {"SIGTERM": 128 + signal.SIGTERM, "SIGINT": 128 + signal.SIGINT, "timeout": 1}
     assert code == expected[how]
     assert all(gone(pid) for pid in pids)
-    assert all_ports_free()
+    assert no_port_held_by_us(mission)
     assert results(mission, "summary.json")["ended"] in ("interrupted", "deadline")
