@@ -18,7 +18,9 @@ Sections of the document:
   f + d + 1 and f is the paper's bound), with and without the solver's ambiguity check;
   "no_outlier_bound" keeps the certificate but drops the solver's max_outliers rule.
 - liveness_vs_loss (with --loss-sweep): mission success against message loss, at f = 0
-  and f = budget with silent liars (the strategy that leaves the least margin).
+  and f = budget with silent liars (the strategy that leaves the least margin), with
+  each copy lost independently and, at the same mean, in Gilbert–Elliott bursts of
+  BURST_COPIES copies of one link.
 
 Timings are medians over repeated runs on whatever else the machine is doing; the
 1-minute load average is recorded beside them.
@@ -60,6 +62,7 @@ STRATEGIES = ("collude", "tangent")
 LEVELS = ("budget", "budget+1", "paper_bound", "majority")
 LOSSES = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1)
 OUTCOMES = ("success", "fake", "aborted")
+BURST_COPIES = 8.0  # the sweep's burst length, in copies of one link, at each mean loss
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,6 +88,7 @@ class Job:
     sim_seed: int
     loss: float = 0.0
     control: str = ""  # "", "uncertified", "uncertified_no_ambiguity", "no_outlier_bound"
+    burst_copies: float | None = None  # loss in Gilbert–Elliott bursts this long (None: i.i.d.)
 
 
 @functools.cache
@@ -149,7 +153,13 @@ def run_job(job: Job) -> tuple[Job, int, str]:
     if job.control.startswith("uncertified"):
         plan = uncertified(job.dim, job.plan_seed, job.waypoints, job.commit_reveal)
     zombies = liars_at(job.level, plan.manifest.fault_budget, job.dim)
-    config = SimConfig(zombies=zombies, strategy=job.strategy, loss=job.loss, seed=job.sim_seed)
+    config = SimConfig(
+        zombies=zombies,
+        strategy=job.strategy,
+        loss=job.loss,
+        seed=job.sim_seed,
+        burst_copies=job.burst_copies,
+    )
     with weakened_solver(job.control):
         result = simulate(plan.manifest, list(plan.clues), plan.truth, config)
     outcome = sim_summary(result, config, 0)
@@ -246,18 +256,28 @@ def controls_table(effort: Effort, workers: int) -> list[Json]:
 def liveness_table(effort: Effort, workers: int) -> list[Json]:
     plans = effort.missions // effort.sims_per_plan
     jobs = [
-        Job(3, plan, effort.waypoints, True, "withhold", level, sim, loss)
+        Job(3, plan, effort.waypoints, True, "withhold", level, sim, loss, burst_copies=burst)
         for plan in range(plans)
         for level in ("none", "budget")
         for loss in LOSSES
+        for burst in (None, BURST_COPIES)
         for sim in range(effort.sims_per_plan)
+        if loss > 0 or burst is None
     ]
-    cells: dict[tuple[str, float], list[tuple[Job, int, str]]] = {}
+    cells: dict[tuple[str, float, float], list[tuple[Job, int, str]]] = {}
     for row in run_all(jobs, workers):
-        cells.setdefault((row[0].level, row[0].loss), []).append(row)
+        job = row[0]
+        cells.setdefault((job.level, job.loss, job.burst_copies or 0.0), []).append(row)
     return [
-        {"dim": 3, "strategy": "withhold", "level": level, "loss": loss, **cell_figures(rows)}
-        for (level, loss), rows in sorted(cells.items())
+        {
+            "dim": 3,
+            "strategy": "withhold",
+            "level": level,
+            "loss": loss,
+            "loss_model": f"burst {burst:g}" if burst else "independent",
+            **cell_figures(rows),
+        }
+        for (level, loss, burst), rows in sorted(cells.items())
     ]
 
 

@@ -25,6 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strategy", default="collude", choices=sorted(BEHAVIOURS))
     parser.add_argument("--from-step", type=int, default=0, help="step from which zombies lie")
     parser.add_argument("--loss", type=float, default=0.0, help="message loss rate in [0, 1)")
+    parser.add_argument(
+        "--burst", type=float, metavar="COPIES", help="lose in bursts this long on average"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="print summary.json instead of a table")
 
@@ -66,10 +69,13 @@ def sim_config(args: argparse.Namespace, manifest: Manifest) -> SimConfig:
         raise ConfigError(f"--from-step must be in [0, {manifest.waypoints - 1}]")
     if not 0 <= args.loss < 1:
         raise ConfigError("--loss must be in [0, 1)")
+    if args.burst is not None and not args.burst >= 1:  # also refuses NaN
+        raise ConfigError("--burst must be at least 1 copy")
     return SimConfig(
         zombies=args.zombies,
         strategy=args.strategy,
         from_step=args.from_step,
         loss=args.loss,
         seed=args.seed,
+        burst_copies=args.burst,
     )

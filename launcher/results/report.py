@@ -101,6 +101,7 @@ def sim_summary(outcome: SimOutcome, config: SimConfig, wall_s: float) -> dict[s
             "strategy": config.strategy,
             "from_step": config.from_step,
             "loss": config.loss,
+            "burst_copies": config.burst_copies,
             "seed": config.seed,
         },
         "messages": {"sent": outcome.messages_sent, "lost": outcome.messages_lost},

@@ -38,7 +38,7 @@ from swarmd.core.messages import DroneId
 from swarmd.daemon import Daemon, DaemonConfig
 from swarmd.eventlog import EventLog
 from swarmd.mission import Clue, Manifest, Truth, protocol_params
-from swarmd.transport.memory import LinkModel, MemoryNetwork
+from swarmd.transport.memory import BurstLoss, LinkModel, MemoryNetwork, Partition
 
 TIME_LIMIT_S = 50_000.0
 # The shells' own timing: the mission starts at once (every endpoint is alive from the
@@ -59,6 +59,21 @@ class SimConfig:
     # or has left the swarm for good (captured or destroyed; its process is gone).
     zombies_at: tuple[tuple[int, DroneId], ...] = ()
     departures: tuple[tuple[int, DroneId], ...] = ()
+    # How links lose: `loss` in bursts of this many copies on average (None: each copy
+    # independently), some directed links at a rate of their own, and partitions.
+    burst_copies: float | None = None
+    link_loss: tuple[tuple[DroneId, DroneId, float], ...] = ()
+    partitions: tuple[Partition, ...] = ()
+
+    def link(self) -> LinkModel:
+        """The network's link model for this configuration."""
+        low, high = self.latency_s
+        if self.burst_copies is None:
+            return LinkModel(
+                low, high, self.loss, per_link=self.link_loss, partitions=self.partitions
+            )
+        burst = BurstLoss.with_mean(self.loss, self.burst_copies)
+        return LinkModel(low, high, burst=burst, partitions=self.partitions)
 
 
 @dataclass
@@ -111,8 +126,7 @@ class Simulation:
         scheduled = {drone for _, drone in config.zombies_at}
         self.liars = frozenset(ids[int(i)] for i in chosen) | scheduled
         self.clock = VirtualClock()
-        link = LinkModel(config.latency_s[0], config.latency_s[1], config.loss)
-        self.network = MemoryNetwork(ids, link, self._child_rng(), self.clock)
+        self.network = MemoryNetwork(ids, config.link(), self._child_rng(), self.clock)
         self.logs = {d: DroneLog() for d in ids}
         behaviours = self._behaviours()
         self.vehicles: dict[DroneId, StraightLineVehicle] = {}

@@ -17,13 +17,17 @@ derandomized (the same examples every run); the control shows the assertion can 
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from launcher.planning.plan import PlannedMission
 from launcher.simulation.simulator import SimConfig
+from swarmd.core.messages import DroneId
 from swarmd.mission import Manifest
+from swarmd.transport.memory import Partition
 from tests.sim.conftest import STRATEGIES, Flight, fly, mission, scenarios
 
 SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
@@ -79,6 +83,29 @@ def test_full_budget_silent_liars_without_loss_completes() -> None:
     assert m.drones - m.fault_budget == m.threshold
     config = SimConfig(zombies=m.fault_budget, strategy="withhold", seed=0)
     assert_completes(fly(planned, config))
+
+
+@settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=SLOW)
+@given(
+    scenarios(up_to_the_budget, loss=st.just(LOSS_AT_BUDGET)),
+    st.sampled_from((4.0, 16.0)),
+)
+def test_burst_loss_at_the_loss_limit_still_completes(
+    scenario: tuple[PlannedMission, SimConfig], burst_copies: float
+) -> None:
+    """The same mean loss in Gilbert–Elliott bursts: whole runs of a link's copies."""
+    planned, config = scenario
+    assert_completes(fly(planned, dataclasses.replace(config, burst_copies=burst_copies)))
+
+
+# Each step's commitments and reveals of this plan fall around 28, 78 and 124 s.
+@pytest.mark.parametrize(("seed", "start_s"), [(0, 26.0), (1, 76.0), (2, 122.0)])
+def test_a_drone_cut_off_for_three_seconds_rejoins_and_finishes(seed: int, start_s: float) -> None:
+    planned = mission(21, 3, 2.0, 0)
+    cut = Partition(DroneId(seed), start_s=start_s, end_s=start_s + 3.0)
+    flight = fly(planned, SimConfig(seed=seed, partitions=(cut,)))
+    assert flight.outcome.messages_lost > 0  # the partition did cut copies
+    assert_completes(flight)
 
 
 def test_control_far_beyond_the_loss_limit_the_mission_aborts_safely() -> None:

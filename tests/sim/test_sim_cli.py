@@ -123,6 +123,8 @@ def test_an_over_budget_run_that_aborts_exits_1(mission_dir: Path) -> None:
         ["--zombies", "two"],
         ["--loss", "1.5"],
         ["--loss", "-0.1"],
+        ["--loss", "0.05", "--burst", "0.5"],
+        ["--loss", "0.05", "--burst", "nan"],
         ["--strategy", "bribe"],
         ["--from-step", "2"],
         ["--no-such-flag"],
