@@ -37,6 +37,7 @@ from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig
 from swarmd.errors import ConfigError, SwarmError
 from swarmd.eventlog import EventLog
 from swarmd.hooks import OutgoingHook
+from swarmd.intake import DeliberateLoss
 from swarmd.mission import Clue, Manifest, load_clue, load_manifest
 from swarmd.observers import DroneObservers, check_gcs_url
 from swarmd.transport import keys
@@ -82,6 +83,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--lease", type=float, default=DEFAULT_LEASE_S, help="zenoh link lease, s")
     p.add_argument("--gcs", metavar="URL", help="MAVLink telemetry out: udpout:HOST:PORT")
+    p.add_argument(
+        "--test-drop-fraction",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="test aid: lose this seeded fraction of received protocol frames",
+    )
+    p.add_argument("--test-drop-seed", type=int, default=0, help="seeds --test-drop-fraction")
     return p
 
 
@@ -124,6 +133,7 @@ def check_args(args: argparse.Namespace) -> None:
         raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
     if args.gcs is not None:
         check_gcs_url(args.gcs)
+    deliberate_loss(args)  # a fraction outside [0, 1) is refused before anything starts
     if args.log is not None and not args.log.parent.is_dir():
         raise ConfigError(f"--log {args.log}: directory {args.log.parent} does not exist")
 
@@ -175,7 +185,11 @@ def run_drone(
                 bus,
                 vehicle,
                 log,
-                config=DaemonConfig(time_scale=args.time_scale, start_wait_s=args.start_wait),
+                config=DaemonConfig(
+                    time_scale=args.time_scale,
+                    start_wait_s=args.start_wait,
+                    test_drop=deliberate_loss(args),
+                ),
                 outgoing=outgoing,
                 on_action=observers.on_action,
                 on_telemetry=observers.on_telemetry,
@@ -190,6 +204,13 @@ def run_drone(
         observers.on_telemetry(None)  # the end: the on-finish state, the last position
         observers.close()
         log.close()
+
+
+def deliberate_loss(args: argparse.Namespace) -> DeliberateLoss | None:
+    """The deliberate loss `--test-drop-fraction` asks for (None: none, the default)."""
+    if args.test_drop_fraction == 0:
+        return None
+    return DeliberateLoss(args.test_drop_fraction, args.test_drop_seed)
 
 
 def autopilot_options(args: argparse.Namespace) -> AutopilotOptions:

@@ -55,7 +55,7 @@ from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.errors import PeerMisbehaved
 from swarmd.eventlog import EventLog
 from swarmd.hooks import HookOutput, OutgoingHook, Post, WakeAfter
-from swarmd.intake import Intake
+from swarmd.intake import DeliberateLoss, Intake
 from swarmd.mission import Clue, Manifest, protocol_params
 from swarmd.transport import keys
 from swarmd.transport.base import Bus
@@ -95,6 +95,7 @@ class DaemonConfig:
     start_wait_s: float = 30.0  # wall
     linger_s: float = 1.0  # wall
     telemetry_period_s: float | None = 0.25  # wall; None: no telemetry (the simulator)
+    test_drop: DeliberateLoss | None = None  # a test aid: the intake loses frames on purpose
 
 
 @dataclass(frozen=True)
@@ -146,7 +147,13 @@ class Daemon:
         self._autopilot = vehicle if isinstance(vehicle, AutopilotVehicle) else None
         self._ap_reading: tuple[float, float] | None = None  # (wall, autopilot s)
         self._ap_now_s = 0.0  # the latest mission time given, with an autopilot
-        self.intake = Intake(self.mission, self.decoder, self.macs, hooked=outgoing is not None)
+        self.intake = Intake(
+            self.mission,
+            self.decoder,
+            self.macs,
+            hooked=outgoing is not None,
+            test_drop=self.config.test_drop,
+        )
         self._created_wall = clock()
         self.t0: float | None = None
         self.status: ExitStatus | None = None
@@ -240,9 +247,17 @@ class Daemon:
         return due
 
     @property
-    def rejections(self) -> Counter[str]:
-        """Refused input by reason: the core's count plus the frames dropped by key."""
-        return self.node.rejections + Counter({Reason.STALE_STEP: self.intake.stale_dropped})
+    def rejections(self) -> Counter[Reason]:
+        """Refused input by reason: the core's count plus what the intake dropped."""
+        counts = self.node.rejections.copy()
+        by_intake = (
+            (Reason.STALE_STEP, self.intake.stale_dropped),
+            (Reason.TEST_DROPPED, self.intake.test_dropped),
+        )
+        for reason, count in by_intake:
+            if count:
+                counts[reason] += count
+        return counts
 
     def mission_time(self, wall: float) -> float:
         """Mission seconds at wall-clock reading `wall` (0 until the mission starts).

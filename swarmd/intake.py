@@ -43,6 +43,7 @@ still done before the next commitments go out.
 
 from __future__ import annotations
 
+import random
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -54,7 +55,7 @@ from swarmd.core.node import Node, Phase
 from swarmd.core.placement import Placement, placement
 from swarmd.core.reasons import Reason
 from swarmd.crypto import PairwiseMacs
-from swarmd.errors import PeerMisbehaved
+from swarmd.errors import ConfigError, PeerMisbehaved
 from swarmd.transport import keys
 
 HELD_PER_SENDER = 16  # early messages held per sender (an honest one has a handful)
@@ -68,6 +69,24 @@ Sample = tuple[str, bytes]
 Slot = tuple[int, str] | None
 Frame = tuple[str, bytes, Slot]
 Observer = Callable[[str, bytes, Message | None, float], None]
+
+
+@dataclass
+class DeliberateLoss:
+    """A test aid, off unless asked for (`swarmd --test-drop-fraction`): the intake
+    loses this seeded fraction of the protocol frames it drains, as a lossy link
+    would, so that a real swarm over Zenoh can be flown under message loss."""
+
+    fraction: float
+    seed: int
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.fraction < 1:  # also refuses NaN
+            raise ConfigError(f"--test-drop-fraction must be in [0, 1), got {self.fraction}")
+        self._draw = random.Random(self.seed).random
+
+    def loses(self) -> bool:
+        return self._draw() < self.fraction
 
 
 @dataclass
@@ -97,7 +116,9 @@ class Intake:
     decoder: codec.Decoder
     macs: PairwiseMacs
     hooked: bool = False
+    test_drop: DeliberateLoss | None = None  # a test aid: lose frames on purpose
     stale_dropped: int = 0  # frames dropped by key (step 2), before the core
+    test_dropped: int = 0  # frames lost on purpose (`DeliberateLoss`)
     overflow: Counter[str] = field(default_factory=Counter)  # early arrivals refused, by source
     _held: list[_Held] = field(default_factory=list)
     _per_source: Counter[str] = field(default_factory=Counter)
@@ -131,6 +152,8 @@ class Intake:
                 out.rf.append(payload)
             elif not key.startswith(self._prefix_msg):
                 out.other.append((key, payload))
+            elif self.test_drop is not None and self.test_drop.loses():
+                self.test_dropped += 1
             else:
                 slot = keys.step_and_phase(self.mission, key)  # parsed once per frame
                 later = not self.hooked and slot == current

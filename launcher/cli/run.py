@@ -73,6 +73,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="picks the zombies; seeds their lies")
     parser.add_argument(
+        "--test-drop-fraction",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="test aid: every drone loses this seeded fraction of the frames it receives",
+    )
+    parser.add_argument(
         "--start-wait", type=float, help="wall s the drones wait for each other (default 30+N/2)"
     )
     parser.add_argument("--lease", type=float, default=1.0, help="zenoh link lease, wall s")
@@ -139,6 +146,8 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         raise ConfigError(f"--timeout must be positive, got {args.timeout}")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
+    if not 0 <= args.test_drop_fraction < 1:  # also refuses NaN
+        raise ConfigError(f"--test-drop-fraction must be in [0, 1), got {args.test_drop_fraction}")
     if args.emitters is not None and not args.emitters.is_file():
         raise ConfigError(f"--emitters {args.emitters}: no such file")
     emitters = () if args.emitters is None else load_emitters(args.emitters, manifest)
@@ -157,6 +166,7 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         seed=args.seed,
         zenoh_config=args.zenoh_config.resolve() if args.zenoh_config else None,
         emitters=emitters,
+        test_drop_fraction=args.test_drop_fraction,
     )
 
 

@@ -225,6 +225,7 @@ class SwarmSpec:
     zenoh_config: Path | None = None
     emitters: tuple[rf.Emitter, ...] = ()  # GNSS jammers and spoofers, one process each
     vehicle: VehicleSetup | None = None  # an autopilot per drone, telemetry out (or neither)
+    test_drop_fraction: float = 0.0  # a test aid: each drone's intake loses this share
     python: str = sys.executable
 
 
@@ -301,6 +302,9 @@ class Swarm:
             argv += ["--zenoh-config", str(s.zenoh_config)]
         if s.vehicle is not None:
             argv += s.vehicle.flags(drone)
+        if s.test_drop_fraction:
+            seed = str(s.seed * 1000 + int(drone))  # each drone its own, the run repeatable
+            argv += ["--test-drop-fraction", repr(s.test_drop_fraction), "--test-drop-seed", seed]
         out = s.log_dir / f"drone-{int(drone)}.out"
         name = f"drone-{int(drone)}"
         return self.supervisor.spawn(name, role, argv, out, drone, nice=s.drone_nice)

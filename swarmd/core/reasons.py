@@ -38,6 +38,7 @@ class Reason(enum.StrEnum):
     # ---- the shell: frames refused before or around the core ---------------------------
     BAD_RF = "bad_rf"  # an RF-environment sample that does not decode
     BUFFER_FULL = "buffer_full"  # an early arrival with no room left to hold it
+    TEST_DROPPED = "test_dropped"  # lost on purpose by the intake (a test aid, off by default)
 
     # ---- placement (swarmd.core.placement): the message's step and attempt --------------
     STALE_STEP = "stale_step"  # for a step (or attempt) this drone has finished

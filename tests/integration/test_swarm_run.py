@@ -195,6 +195,21 @@ def test_seven_honest_drones_in_2d(mission_2d: Path, tmp_path: Path, runs: Runs)
     assert all((mission / "results" / "logs" / f"drone-{i}.jsonl").exists() for i in range(7))
 
 
+def test_drones_that_lose_frames_on_purpose_still_fly_the_mission_safely(
+    mission_2d: Path, tmp_path: Path, runs: Runs
+) -> None:
+    """The test aid `--test-drop-fraction`: every drone's intake loses a seeded share of
+    the frames it receives, as a lossy radio would, over real Zenoh."""
+    mission = copy_mission(mission_2d, tmp_path / "lossy")
+    code, summary = runs.start(mission, "--test-drop-fraction", "0.02", "--seed", "3").finish()
+    assert_safe(summary)
+    dropped = summary["rejections"].get("test_dropped", 0)
+    assert dropped > 0, summary["rejections"]
+    exits = [e for d in range(7) for e in log_events(mission, d) if e["event"] == "exit"]
+    assert sum(e["rejections"].get("test_dropped", 0) for e in exits) == dropped
+    assert code == 0 and summary["success"], summary["outcome"]
+
+
 def test_ten_drones_in_3d_with_certified_zombies(tmp_path: Path, runs: Runs) -> None:
     mission = plan(tmp_path / "m3d", drones=10, dim=3, waypoints=3, faults=2, seed=2)
     run = runs.start(mission, "--zombies", "2", "--strategy", "tangent", "--topology", "peer")
@@ -355,6 +370,8 @@ def test_ctrl_c_leaves_no_process_and_no_port(mission_2d: Path, tmp_path: Path, 
         ["run", "{m}", "--topology", "mesh"],
         ["run", "{m}", "--timeout", "-1"],
         ["run", "{m}", "--emitters", "/nonexistent/emitters.json"],
+        ["run", "{m}", "--test-drop-fraction", "1.0"],
+        ["run", "{m}", "--test-drop-fraction", "nan"],
         ["demo", "--time-scale", "x"],
     ],
 )

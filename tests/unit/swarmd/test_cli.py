@@ -91,6 +91,8 @@ def test_clue_of_another_mission(
         ("--vehicle", "warp", "unknown backend 'warp'"),
         ("--zenoh-connect", "bogus", "endpoint 'bogus' must be <protocol>/<address>"),
         ("--zenoh-listen", "/127.0.0.1:7447", "must be <protocol>/<address>"),
+        ("--test-drop-fraction", "1.5", "--test-drop-fraction must be in [0, 1)"),
+        ("--test-drop-fraction", "nan", "--test-drop-fraction must be in [0, 1)"),
     ],
 )
 def test_bad_values(

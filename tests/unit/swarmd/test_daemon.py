@@ -27,6 +27,7 @@ from swarmd.core import events as ev
 from swarmd.core.messages import DroneId, Evidence, Header, Message, MessageKind, Reveal, Withdraw
 from swarmd.core.node import Node
 from swarmd.core.node import Phase as NodePhase
+from swarmd.core.reasons import Reason
 from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig, ExitStatus
 from swarmd.eventlog import EventLog, read_log, to_json
@@ -354,7 +355,7 @@ def test_frames_for_a_finished_step_are_dropped_by_key_but_evidence_and_its_deci
     # since a proof excludes whatever the step it was proved in, and so is the
     # abstention, which asks for the Decide the drone holds back. The peer's Decide is
     # held while the drone flies: it can only expose an equivocation now, not move anyone.
-    assert new["stale_step"] == 1 and new["malformed"] == 2
+    assert new[Reason.STALE_STEP] == 1 and new[Reason.MALFORMED] == 2
     while daemons[0].node.phase is NodePhase.FLY:
         for d in daemons:
             d.turn()

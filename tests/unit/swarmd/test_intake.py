@@ -24,7 +24,8 @@ from swarmd.core.messages import (
 from swarmd.core.node import Node, Phase
 from swarmd.core.reasons import Reason
 from swarmd.crypto import PairwiseMacs, Signer
-from swarmd.intake import HELD_PER_SENDER, Intake
+from swarmd.errors import ConfigError
+from swarmd.intake import HELD_PER_SENDER, DeliberateLoss, Intake
 from swarmd.mission import protocol_params
 from swarmd.transport import keys
 
@@ -207,3 +208,24 @@ def test_garbage_on_a_protocol_key_is_counted_never_raised(kind: MessageKind) ->
     key = keys.message(mission(), 0, kind, PEER)
     events = admit(intake, node, [(key, b"\xc1"), (key, b""), (key, bytes(5000))])
     assert len(events) == 3 and all(isinstance(e, ev.Rejected) for e in events)
+
+
+def test_deliberate_loss_drops_a_seeded_share_of_protocol_frames_only() -> None:
+    def dropped(seed: int) -> tuple[int, list[bytes]]:
+        intake, node = make_intake(), make_node(step=1)
+        intake.test_drop = DeliberateLoss(0.3, seed)
+        rf_key = f"{keys.all_gnss_emitters(mission()).removesuffix('*')}jam-1"
+        frames = [sample(Withdraw(hdr(1, attempt=a), "x")) for a in range(200)]
+        drain = intake.sort([*frames, (rf_key, b"rf")], node.step)
+        assert drain.rf == [b"rf"]  # the RF environment is physics, not a link
+        return intake.test_dropped, [payload for _, payload, _ in drain.frames]
+
+    count, kept = dropped(seed=5)
+    assert 40 < count < 80 and count + len(kept) == 200
+    assert dropped(seed=5) == (count, kept)  # seeded: the same frames every run
+
+
+@pytest.mark.parametrize("fraction", [-0.1, 1.0, float("nan")])
+def test_a_deliberate_loss_outside_zero_to_one_is_refused(fraction: float) -> None:
+    with pytest.raises(ConfigError, match="test-drop-fraction"):
+        DeliberateLoss(fraction, 0)
