@@ -3,35 +3,27 @@
     python benchmarks/sitl.py --sitl PATH [--drones 5,10] [--zombies 1] [--speedups 10,5,2]
                               [--waypoints 3] [--sigma 0.5] [--seed 1] [--keep DIR]
 
-For every N it plans a 3-D mission (`swarm plan --faults Z`; where no budget of Z
-certifies, as for N = 5 in 3-D, which needs N ≥ 2f + 4, the largest that does, and the
-run is then beyond its budget) and flies it with `swarm run --vehicle ardupilot --sitl
-PATH --zombies Z --time-scale X`, at the highest of `--speedups` first, then each lower
-one until a run completes (every honest drone finished). Each run flies a fresh copy of
-the plan, so a failed one keeps its logs under `--keep`. Per run it records
-  - wall time, and from launch (the benchmark's `Popen`) to every honest drone airborne
-    (its first `vehicle` record saying `flying`) and to the first honest decision, from
-    the drones' event logs (`swarmd.eventlog.read_log`), beside summary.json's start-up
-    (invocation until every drone logged `start`);
-  - the time scale achieved: mission seconds per wall second from `start` to the last
-    record. The mission clock follows the autopilot's, so this is the SITL's real speedup;
-  - CPU seconds of every process in results/processes.json (SITL, drone, zombie, router)
-    and of the launcher: utime + stime from /proc/<pid>/stat, sampled every
-    SAMPLE_PERIOD_S by a thread at nice 19, so each misses at most its last period.
-    `cpu_total_s` is exact: the benchmark's children's rusage over the run, every
-    process the launcher reaped included;
-  - decision error against truth and wrong decisions (summary.json's steps);
-  - GNSS error: each SITL's dataflash log (results/sitl/drone-<i>/logs/*.BIN) holds the
-    receiver's fixes (GPS) and the simulated truth (SIM); their difference while hovering
-    (slower than HOVER_M_S, truth taken SIM_GPS1_LAG_MS earlier) is the receiver's error.
-    `report_offset_m` is what the protocol saw: each honest report (the mean of its fixes)
-    against the point that drone flew to, which the arrival tolerance dominates;
+For every N it plans a 3-D mission (`swarm plan --faults Z`, or where that does not
+certify, as at N = 5, the largest budget that does: the run is then over budget) and
+flies a fresh copy of it with `swarm run --vehicle ardupilot --sitl PATH --zombies Z
+--time-scale X`, from the highest speedup down until a run completes (every honest drone
+finished). Per run:
+  - wall time; from launch (our `Popen`) to every honest drone airborne and to the first
+    honest decision (the drones' logs, `swarmd.eventlog.read_log`); summary.json's
+    start-up; the time scale achieved (mission s per wall s from `start` on: the mission
+    clock follows the autopilot's, so this is the SITLs' real speedup);
+  - CPU: utime + stime (/proc/<pid>/stat) of the launcher and of each process in
+    results/processes.json, sampled every SAMPLE_PERIOD_S by a thread at nice 19, so each
+    misses at most its last period; `cpu_total_s` is exact (our children's rusage);
+  - decision error against truth, wrong decisions, and how the honest drones decided;
+  - GNSS error: GPS fixes against the simulated truth (SIM, SIM_GPS1_LAG_MS earlier) in
+    each SITL's dataflash log while hovering; and `report_offset_m`, each honest report
+    (the mean of its fixes) against the point its drone flew to: what the protocol saw;
   - the 1-minute load average before, at most during, and after the run.
 
-Why σ = 0.5 m: SITL's GPS is nearly noiseless (SIM_GPS1_NOISE 0: millimetres against its
-truth), but a drone measures once its autopilot says it is within the arrival tolerance
-(1 m) and still closing, so its report sits up to about 1 m off its point: τ = 3σ = 1.5 m
-keeps every honest report an inlier without admitting much else.
+Why σ = 0.5 m: SITL's GPS is nearly noiseless (SIM_GPS1_NOISE 0), but a drone measures
+once its autopilot is within the arrival tolerance (1 m) and still closing, so a report
+sits up to about 1 m off its point: τ = 3σ = 1.5 m keeps every honest one an inlier.
 """
 
 from __future__ import annotations
@@ -52,6 +44,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -92,15 +85,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "machine": {**machine("pymavlink", "eclipse-zenoh"), "load_average_1m": _load()},
         "code": code_state(),
         "sitl": {"binary": str(binary), "defaults": str(defaults), **_binary_facts(binary)},
-        "config": {
-            "drones": sizes,
-            "zombies": args.zombies,
-            "speedups": speedups,
-            "waypoints": args.waypoints,
-            "dim": 3,
-            "sigma_m": args.sigma,
-            "seed": args.seed,
-        },
+        "config": {"drones": sizes, "speedups": speedups, "dim": 3}
+        | {name: getattr(args, name) for name in ("zombies", "waypoints", "sigma", "seed")},
     }
     with contextlib.ExitStack() as stack:
         if args.keep is None:
@@ -116,23 +102,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument(
-        "--sitl",
-        default=os.environ.get("GEOSWARM_ARDUCOPTER"),
-        metavar="PATH",
-        help="arducopter SITL binary (or $GEOSWARM_ARDUCOPTER)",
-    )
+    env = os.environ.get("GEOSWARM_ARDUCOPTER")
+    parser.add_argument("--sitl", default=env, metavar="PATH", help="or $GEOSWARM_ARDUCOPTER")
     parser.add_argument("--drones", default="5,10", help="comma-separated N")
     parser.add_argument("--zombies", type=int, default=1)
-    parser.add_argument(
-        "--speedups", default="10,5,2", help="time scales to try, highest first, per N"
-    )
+    parser.add_argument("--speedups", default="10,5,2", help="time scales to try, per N")
     parser.add_argument("--waypoints", type=int, default=3)
     parser.add_argument("--sigma", type=float, default=SIGMA_M, help="planned GNSS σ, m")
     parser.add_argument("--seed", type=int, default=1, help="plans the missions")
-    parser.add_argument(
-        "--keep", type=Path, metavar="DIR", help="fly under DIR and keep it (default: a temp dir)"
-    )
+    parser.add_argument("--keep", type=Path, metavar="DIR", help="fly under DIR and keep it")
     return parser
 
 
@@ -255,6 +233,9 @@ def run_figures(mission: Path, summary: Json, launched: float, sampler: CPUSampl
     honest = [p["drone"] for p in summary["processes"] if p["role"] == "drone"]
     logs = _honest_logs(mission, honest)
     errors = [s["max_error_m"] for s in summary["steps"] if s["max_error_m"] is not None]
+    cpu = sampler.by_role(summary["processes"])
+    flash = dataflash(mission / "results" / "sitl")
+    sim_s = sum(flash["sim_s"])
     return {
         "completed": summary["ended"] == "exited"
         and summary["honest_finished"] == summary["honest_total"] > 0,
@@ -264,6 +245,7 @@ def run_figures(mission: Path, summary: Json, launched: float, sampler: CPUSampl
         "honest_total": summary["honest_total"],
         "wrong_decisions": summary["wrong_decisions"],
         "aborted_at_steps": summary["aborted_at_steps"],
+        "honest_decisions": _decisions(summary["steps"], logs),
         "wall_s": _round(summary["wall_time_s"]),
         "startup_s": _round(summary["startup_s"]),
         "airborne_s": _round(_last_first(logs, _is_flying, launched)),
@@ -275,9 +257,27 @@ def run_figures(mission: Path, summary: Json, launched: float, sampler: CPUSampl
             "median_per_step": [_round(s["median_error_m"], 3) for s in summary["steps"]],
             "error_bound_m": _round(summary["error_bound_m"]),
         },
-        "cpu_s": sampler.by_role(summary["processes"]),
+        "cpu_s": cpu,
+        "sitl_sim_s": _spread(flash["sim_s"], 1),
+        "sitl_cpu_s_per_sim_s": _round(cpu["sitl"]["sum"] / sim_s, 4) if sim_s else None,
+        "firmware": flash["firmware"],
+        "gnss_error_m": flash["gnss_error_m"],
         "report_offset_m": _axes(report_offsets(logs)),
-        "gnss_error_m": gnss_error(mission / "results" / "sitl"),
+    }
+
+
+def _decisions(steps: list[Json], logs: dict[int, list[eventlog.Entry]]) -> Json:
+    """How the honest drones decided: solved themselves, or adopted peers' decisions (which
+    a drone whose own solve was ambiguous does); and their abstentions by reason."""
+    made = [d for s in steps for d in s["decisions"].values() if d is not None]
+    abstained = [
+        e.record.reason for entries in logs.values() for e in entries
+        if isinstance(e.record, eventlog.Abstained)
+    ]  # fmt: skip
+    return {
+        "solved": sum(not d["adopted"] for d in made),
+        "adopted": sum(d["adopted"] for d in made),
+        "abstained": dict(Counter(abstained)),
     }
 
 
@@ -336,19 +336,25 @@ def report_offsets(logs: dict[int, list[eventlog.Entry]]) -> list[tuple[float, .
 # ---- GNSS error from the SITLs' dataflash logs ---------------------------------------------------
 
 
-def gnss_error(sitl_dir: Path) -> Json | None:
-    """GPS fixes against the simulated truth, while hovering, over every instance."""
+def dataflash(sitl_dir: Path) -> Json:
+    """What the SITLs' dataflash logs say: each one's simulated seconds (its last SIM
+    record), its firmware, and the GNSS error while hovering, over every instance."""
     errors: list[tuple[float, ...]] = []
+    sim_s: list[float] = []
     version = None
-    for log in sorted(sitl_dir.glob("drone-*/logs/*.BIN")):
-        found, said = _hover_errors(log)
-        errors += found
-        version = version or said
-    return None if not errors else {"firmware": version, **_axes(errors)}
+    for directory in sorted(sitl_dir.glob("drone-*")):
+        seconds = []  # one boot per instance: all its logs count from it
+        for log in sorted(directory.glob("logs/*.BIN")):
+            found, said, last_s = _read_dataflash(log)
+            errors, version = errors + found, version or said
+            seconds.append(last_s)
+        sim_s += [max(seconds)] if seconds else []
+    return {"firmware": version, "sim_s": sim_s, "gnss_error_m": _axes(errors)}
 
 
-def _hover_errors(path: Path) -> tuple[list[tuple[float, ...]], str | None]:
-    """(e, n, u) of each hovering 3-D fix minus the truth SIM_GPS1_LAG_MS earlier."""
+def _read_dataflash(path: Path) -> tuple[list[tuple[float, ...]], str | None, float]:
+    """(e, n, u) of each hovering 3-D fix minus the truth SIM_GPS1_LAG_MS earlier; the
+    firmware's name; the last simulated second logged."""
     reader = DFReader.DFReader_binary(str(path))
     truth: list[tuple[float, float, float, float]] = []
     fixes: list[tuple[float, float, float, float]] = []
@@ -372,7 +378,7 @@ def _hover_errors(path: Path) -> tuple[list[tuple[float, ...]], str | None]:
             w = (t - lag_s - t0) / (t1 - t0) if t1 > t0 else 0.0
             true = Origin(*(x + w * (y - x) for x, y in zip(a, b, strict=True)))
             errors.append(geodetic_to_enu(lat, lon, alt, true))
-    return errors, version
+    return errors, version, times[-1] if times else 0.0
 
 
 # ---- CPU -----------------------------------------------------------------------------------------
@@ -390,8 +396,7 @@ class CPUSampler:
         self._thread = threading.Thread(target=self._run, daemon=True)
 
     def start(self, launcher_pid: int) -> None:
-        self._pids = [launcher_pid]
-        self._launcher = launcher_pid
+        self._launcher, self._pids = launcher_pid, [launcher_pid]
         self._thread.start()
 
     def stop(self) -> None:
@@ -422,10 +427,9 @@ class CPUSampler:
 
 
 def _cpu_s(pid: int) -> float:
+    # utime and stime are fields 14 and 15 of man 5 proc; the name before them has spaces.
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (
-        int(fields[11]) + int(fields[12])
-    ) / CLOCK_TICKS_S  # utime, stime (14, 15 of man 5 proc)
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS_S
 
 
 def _children_cpu_s() -> float:
@@ -457,11 +461,8 @@ def _spread(values: Iterable[float | None], digits: int) -> Json:
     present = sorted(v for v in values if v is not None)
     if not present:
         return {"median": None, "min": None, "max": None}
-    return {
-        "median": round(statistics.median(present), digits),
-        "min": round(present[0], digits),
-        "max": round(present[-1], digits),
-    }
+    figures = {"median": statistics.median(present), "min": present[0], "max": present[-1]}
+    return {name: round(value, digits) for name, value in figures.items()}
 
 
 def _round(value: float | None, digits: int = 1) -> float | None:
