@@ -77,7 +77,7 @@ def _build(args: argparse.Namespace) -> int:
         raise DeployError(f"cannot build: {missing}")
     report = ensure_image(_say, rebuild=args.rebuild, base=args.base)
     if args.json:
-        json.dump(to_mapping(report), sys.stdout, indent=1)
+        json.dump(to_mapping(report) | {"source_tag": report.source_tag}, sys.stdout, indent=1)
         print()
     else:
         state = f"built in {report.build_s:.0f} s" if report.built else "already up to date"
@@ -87,8 +87,7 @@ def _build(args: argparse.Namespace) -> int:
 
 def _compose(args: argparse.Namespace) -> int:
     manifest, _ = run_cli._load(args.mission)
-    args.topology, args.timeout = "router", None  # the flags `swarm_spec` reads and we lack
-    spec = run_cli.swarm_spec(args, manifest)
+    spec = run_cli.swarm_spec(_as_run_flags(args), manifest)
     schedule = load_schedule(args.faults, manifest, runner="containers") if args.faults else None
     if args.out is not None and args.out.is_dir():
         raise ConfigError(f"--out {args.out} is a directory")
@@ -99,6 +98,17 @@ def _compose(args: argparse.Namespace) -> int:
     print(f"compose file: {out}")
     print(f"run it:       {' '.join(compose_file.up_command(out))}")
     return 0
+
+
+def _as_run_flags(args: argparse.Namespace) -> argparse.Namespace:
+    """`args` over the defaults of every `swarm run` flag, so that `swarm_spec` reads
+    the same flags as `swarm run --containers` (and those `compose` does not offer)."""
+    parser = argparse.ArgumentParser()
+    run_cli.add_arguments(parser)
+    flags = parser.parse_args([str(args.mission)])
+    for name, value in vars(args).items():
+        setattr(flags, name, value)
+    return flags
 
 
 def _say(line: str) -> None:

@@ -1,8 +1,9 @@
 """`swarm run DIR --containers`: the same mission, one container per drone.
 
-It builds the image if it is missing or older than the code (`swarm deploy build`),
-writes DIR/deploy/docker-compose.yml (`swarm deploy compose`), starts it under a
-project name of its own, and shows the same live view from the same logs, which the
+It builds the image if it is missing or older than the code (`swarm deploy build`;
+$GEOSWARM_IMAGE names an image to use as it is instead), writes
+DIR/deploy/docker-compose.yml (`swarm deploy compose`), starts it under a project
+name of its own, and shows the same live view from the same logs, which the
 containers write to DIR/results/logs. When every drone container has exited (or is
 paused for good) it tears the project down, checks that nothing of it is left, and
 writes the summary.json and plot of `swarm run`, with container names, addresses and
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections import Counter
@@ -25,7 +27,7 @@ from typing import Any
 from rich.console import Console
 
 from launcher.cli import run as run_cli
-from launcher.deploy.docker import compose_tool, docker_missing
+from launcher.deploy.docker import compose_tool, docker_missing, image_exists, image_size_bytes
 from launcher.deploy.image import ImageReport, ensure_image
 from launcher.results import plot
 from launcher.results.logs import DroneLog, LogTail
@@ -41,6 +43,7 @@ from swarmd.core.messages import DroneId
 from swarmd.errors import ConfigError
 from swarmd.mission import Manifest, Truth
 
+IMAGE_ENV = "GEOSWARM_IMAGE"
 POLL_S = 0.2
 REFRESH_S = 1.0  # container states: one `docker inspect` of them all per second
 
@@ -52,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     schedule = load_schedule(args.faults, manifest, runner="containers") if args.faults else None
     _check_supported(args, spec)
     console = Console(stderr=True)
-    image = ensure_image(lambda line: console.print(f"swarm run: {line}"))
+    image = _image(console)
     plan = compose.ComposePlan.create(spec, manifest, schedule, image=image.tag)
     run_cli._fresh_results(spec.log_dir)
     compose_file = compose.write(plan)
@@ -70,6 +73,17 @@ def run(args: argparse.Namespace) -> int:
         code = 128 + stop.signo
     finished = _finish(args, manifest, truth, watch, image)
     return finished if code is None else code
+
+
+def _image(console: Console) -> ImageReport:
+    """The image to run: $GEOSWARM_IMAGE as it is (a test session pins the one it
+    built), else `ensure_image`, which rebuilds it if the code has changed."""
+    pinned = os.environ.get(IMAGE_ENV)
+    if not pinned:
+        return ensure_image(lambda line: console.print(f"swarm run: {line}"))
+    if not image_exists(pinned):
+        raise ConfigError(f"${IMAGE_ENV}={pinned}: no such image (run `swarm deploy build`)")
+    return ImageReport(pinned, "pinned", False, 0.0, image_size_bytes(pinned), "pinned")
 
 
 def _check_supported(args: argparse.Namespace, spec: SwarmSpec) -> None:

@@ -65,6 +65,12 @@ class ImageReport:
     size_bytes: int
     source_digest: str
 
+    @property
+    def source_tag(self) -> str:
+        """The tag of this very source (`geoswarm:<version>-<digest>`), which no later
+        build re-points: a test session or a benchmark can hold on to it."""
+        return f"{self.tag}-{self.source_digest}"
+
 
 def deploy_dir(root: Path = ROOT) -> Path:
     """The source checkout's deploy/ folder (DeployError if this is not a checkout)."""
@@ -120,21 +126,24 @@ def ensure_image(
 ) -> ImageReport:
     """The project's image, built unless an image of this very source exists already."""
     tag, digest = image_tag(root), source_digest(root)
-    if not rebuild and base is None and image_label(tag, SOURCE_LABEL) == digest:
-        used = image_label(tag, BASE_LABEL) or "unknown"
+    exact = f"{tag}-{digest}"
+    if not rebuild and base is None and image_label(exact, SOURCE_LABEL) == digest:
+        used = image_label(exact, BASE_LABEL) or "unknown"
+        docker("tag", exact, tag)  # another checkout may have built the version tag since
         log(f"image {tag}: up to date (source {digest}, base {used})")
         return ImageReport(tag, used, False, 0.0, image_size_bytes(tag), digest)
     started = time.monotonic()
-    previous = _image_id(tag)
     chosen = choose_base(log, rebuild=rebuild, explicit=base)
     context = _context(root, digest, log)
-    argv = ["build", "--tag", tag, "--build-arg", f"BASE={chosen}"]
+    argv = ["build", "--tag", tag, "--tag", exact, "--build-arg", f"BASE={chosen}"]
     argv += ["--label", f"{SOURCE_LABEL}={digest}", "--label", f"{BASE_LABEL}={chosen}"]
     log(f"image {tag}: docker build on base {chosen}")
-    run_tool(["docker", *argv, str(context)], timeout_s=BUILD_TIMEOUT_S, env=_build_env())
+    try:
+        run_tool(["docker", *argv, str(context)], timeout_s=BUILD_TIMEOUT_S, env=_build_env())
+    finally:
+        shutil.rmtree(context, ignore_errors=True)
     elapsed = time.monotonic() - started
-    if previous is not None and previous != _image_id(tag):
-        docker("image", "rm", previous, check=False)  # the old build, now untagged
+    _remove_untagged()
     size = image_size_bytes(tag)
     log(f"image {tag}: built in {elapsed:.0f} s, {size / 1e6:.0f} MB, base {chosen}")
     return ImageReport(tag, chosen, True, elapsed, size, digest)
@@ -163,7 +172,7 @@ def _context(root: Path, digest: str, log: Log) -> Path:
     """A build context: the Dockerfile and wheels/deps, wheels/app (nothing else)."""
     deps = _dependency_wheels(log)
     app = _project_wheel(root, digest, log)
-    context = cache_dir() / "context"
+    context = cache_dir() / f"context-{digest}-{os.getpid()}"
     shutil.rmtree(context, ignore_errors=True)
     (context / "wheels").mkdir(parents=True)
     shutil.copy2(deploy_dir(root) / "Dockerfile", context / "Dockerfile")
@@ -201,9 +210,12 @@ def _wheel(folder: Path, argv: list[str]) -> Path:
     return folder
 
 
-def _image_id(tag: str) -> str | None:
-    found = docker("image", "inspect", "--format", "{{.Id}}", tag, check=False)
-    return found.stdout.strip() if found.returncode == 0 else None
+def _remove_untagged() -> None:
+    """Earlier builds of ours that no tag names any more (not the build cache's stages)."""
+    listed = docker("images", "--quiet", "--filter", "dangling=true", "--filter",
+                    f"label={SOURCE_LABEL}", check=False)  # fmt: skip
+    for image in set(listed.stdout.split()):
+        docker("image", "rm", image, check=False)  # in use by a container: it stays
 
 
 def _build_env() -> dict[str, str]:

@@ -174,9 +174,9 @@ def _role(plan: ComposePlan, role: str, **fill: str) -> dict[str, Any]:
             return {k: filled(v) for k, v in value.items()}
         return value
 
-    base: dict[str, Any] = {"image": plan.image, "user": plan.user}
-    base["environment"] = {"HOME": "/tmp"}
-    return {**base, **filled(settings)}
+    service: dict[str, Any] = {"image": plan.image, "user": plan.user}
+    service["environment"] = {"HOME": "/tmp", **settings.pop("environment", {})}
+    return {**service, **filled(settings)}
 
 
 def _router(plan: ComposePlan, site: Site, base: Path) -> dict[str, Any]:

@@ -51,9 +51,10 @@ class LocalFaults:
 
     def undo(self, fault: Fault) -> str:
         if fault.kind == "restart":
-            self._router().stopped_by_us = False  # `tend` restarts it on its next call
-            restarted = self.swarm.tend()
-            return "" if restarted is None else f"router restarted (pid {restarted.pid})"
+            # The watch's next `Swarm.tend` (on this very poll) starts a new router on
+            # the same port, and counts it as a restart.
+            self._router().stopped_by_us = False
+            return "router to be restarted on its port"
         for drone in fault.drones:
             _signal(self.swarm.drones[DroneId(drone)], signal.SIGCONT)
         return f"SIGCONT drone(s) {list(fault.drones)}"

@@ -289,15 +289,16 @@ class Scheduler:
     def _act(
         self, record: FaultRecord, now_s: float, progress: tuple[int, int] | None, *, undo: bool
     ) -> None:
+        wall_s = self.wall_clock()  # the fault begins as we act, not once docker returns
         try:
             detail = (self.actions.undo if undo else self.actions.apply)(record.fault)
         except (SwarmError, OSError) as err:
             record.error = f"{'undo' if undo else 'apply'}: {err}"
             return
         if undo:
-            record.undone_at_s, record.undone_wall_s = now_s, self.wall_clock()
+            record.undone_at_s, record.undone_wall_s = now_s, wall_s
         else:
-            record.applied_at_s, record.applied_wall_s = now_s, self.wall_clock()
+            record.applied_at_s, record.applied_wall_s = now_s, wall_s
             record.applied_step = None if progress is None else progress[0]
         record.detail = "; ".join(d for d in (record.detail, detail) if d)
 

@@ -71,7 +71,7 @@ def image() -> str:
     report = json.loads(built.stdout)
     print(f"\nimage {report['tag']}: base {report['base']}, built {report['built']}, "
           f"{report['build_s']:.0f} s, {report['size_bytes'] / 1e6:.0f} MB")  # fmt: skip
-    return str(report["tag"])
+    return str(report["source_tag"])  # this session's code, whatever is built later
 
 
 def plan(directory: Path, *, drones: int, dim: int, waypoints: int, faults: int, seed: int) -> Path:
@@ -134,6 +134,7 @@ class Run:
 
 @dataclass
 class Runs:
+    image: str
     started: list[Run] = field(default_factory=list)
 
     def start(self, mission: Path, *flags: str, faults: list[dict[str, Any]] | None = None) -> Run:
@@ -143,9 +144,11 @@ class Runs:
             schedule = mission / "faults.json"
             schedule.write_text(json.dumps({"faults": faults}))
             argv += ["--faults", str(schedule)]
+        # The session's image, as built: code edited mid-session does not rebuild it.
+        env = {**os.environ, "GEOSWARM_IMAGE": self.image}
         with (mission.parent / f"{mission.name}.stdout").open("wb") as out:
             popen = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT,
-                                     start_new_session=True)  # fmt: skip
+                                     start_new_session=True, env=env)  # fmt: skip
         run = Run(mission, popen, time.monotonic())
         self.started.append(run)
         return run
@@ -172,7 +175,7 @@ class Runs:
 
 @pytest.fixture
 def runs(image: str) -> Iterator[Runs]:
-    started = Runs()
+    started = Runs(image)
     try:
         yield started
     finally:

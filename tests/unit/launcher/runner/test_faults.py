@@ -13,7 +13,8 @@ from typing import Any
 
 import pytest
 
-from launcher.planning.plan import PlanRequest, plan_mission
+from launcher.cli import swarm
+from launcher.planning.plan import PlanRequest, plan_mission, write_mission
 from launcher.runner.faults import (
     PHASE_RANK,
     Fault,
@@ -240,3 +241,19 @@ def test_the_swarm_progress_is_its_furthest_drone() -> None:
         PHASE_RANK["commit"],
     )
     assert swarm_progress([(0, "fly", False), (2, "done", True)])[0] > 2
+
+
+@pytest.mark.parametrize("runner_flags", [[], ["--containers"]])
+def test_swarm_run_refuses_a_bad_schedule_before_anything_starts(
+    tmp_path: Path, runner_flags: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    mission = tmp_path / "m"
+    write_mission(mission, plan_mission(PlanRequest(drones=5, dim=2, seed=3, waypoints=2)))
+    local_only = {"kind": "isolate", "drones": [1], "at_step": 0}
+    bad = local_only if not runner_flags else {"kind": "kill", "drones": [1], "at_s": 1,
+                                               "duration_s": 2}  # fmt: skip
+    path = schedule_file(tmp_path, bad)
+    assert swarm.main(["run", str(mission), "--faults", str(path), *runner_flags]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("swarm run: error: --faults") and "faults[0]" in err
+    assert not (mission / "results").exists()
