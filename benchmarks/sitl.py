@@ -22,8 +22,9 @@ finished). Per run:
   - the 1-minute load average before, at most during, and after the run.
 
 Why σ = 0.5 m: SITL's GPS is nearly noiseless (SIM_GPS1_NOISE 0), but a drone measures
-once its autopilot is within the arrival tolerance (1 m) and still closing, so a report
-sits up to about 1 m off its point: τ = 3σ = 1.5 m keeps every honest one an inlier.
+once its autopilot is within the arrival tolerance (1 m) and slow, which an overshooting
+copter first is past its point, so a report sits up to about 1 m off it: τ = 3σ = 1.5 m
+keeps every honest one an inlier.
 """
 
 from __future__ import annotations
