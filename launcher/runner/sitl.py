@@ -181,9 +181,10 @@ class SITLPlan:
             raise ConfigError(f"--sitl-defaults {defaults}: no such file")
         check_ports(manifest.drones)
         spots = tuple(homes(manifest, ground_m))
-        return cls(
-            binary, defaults.resolve(), speedup, spots, manifest.timing.cruise_speed_m_s, work
-        )
+        # Absolute: each instance runs in a directory of its own, where a relative
+        # --defaults path would name nothing (SITL then panics and hangs).
+        speed = manifest.timing.cruise_speed_m_s
+        return cls(binary, defaults.resolve(), speedup, spots, speed, work.resolve())
 
     def directory(self, drone: DroneId) -> Path:
         return self.work_dir / f"drone-{int(drone)}"

@@ -143,3 +143,16 @@ def test_the_command_line_and_the_parameter_overlay(tmp_path: Path) -> None:
         "WPNAV_SPEED_UP": str(min(speed_cm_s, 1000)),
         "WPNAV_SPEED_DN": str(min(speed_cm_s, 500)),
     }
+
+
+def test_a_relative_mission_directory_still_gives_every_instance_absolute_paths(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    manifest = manifest_of(planned(tmp_path / "m", dim=2))
+    binary = fake_tree(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sitl, "check_ports", lambda drones: None)
+    plan = sitl.SITLPlan.check(binary, None, manifest, 10.0, Path("m/results/sitl"))
+    defaults = plan.argv(DroneId(0))[-1].split(",")
+    assert all(Path(d).is_absolute() for d in defaults), defaults
+    assert plan.directory(DroneId(0)) == tmp_path / "m" / "results" / "sitl" / "drone-0"
