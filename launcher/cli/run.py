@@ -146,8 +146,10 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         raise ConfigError(f"--timeout must be positive, got {args.timeout}")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
-    if not 0 <= args.test_drop_fraction < 1:  # also refuses NaN
-        raise ConfigError(f"--test-drop-fraction must be in [0, 1), got {args.test_drop_fraction}")
+    # `swarm deploy compose` builds its spec here too, and offers no deliberate loss.
+    test_drop = getattr(args, "test_drop_fraction", 0.0)
+    if not 0 <= test_drop < 1:  # also refuses NaN
+        raise ConfigError(f"--test-drop-fraction must be in [0, 1), got {test_drop}")
     if args.emitters is not None and not args.emitters.is_file():
         raise ConfigError(f"--emitters {args.emitters}: no such file")
     emitters = () if args.emitters is None else load_emitters(args.emitters, manifest)
@@ -166,7 +168,7 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         seed=args.seed,
         zenoh_config=args.zenoh_config.resolve() if args.zenoh_config else None,
         emitters=emitters,
-        test_drop_fraction=args.test_drop_fraction,
+        test_drop_fraction=test_drop,
     )
 
 
