@@ -93,8 +93,10 @@ def _check_supported(args: argparse.Namespace, spec: SwarmSpec) -> None:
         raise ConfigError(f"--containers: {missing}")
     if args.topology != "router":
         raise ConfigError("--containers runs a router topology (sites for partitions) only")
-    if getattr(spec, "vehicle", None) is not None and getattr(spec.vehicle, "autopilot", False):
-        raise ConfigError("--containers flies the kinematic vehicle only")
+    if getattr(args, "vehicle", "kinematic") != "kinematic" or getattr(args, "gcs", None):
+        raise ConfigError("--containers flies the kinematic vehicle, with no --gcs, only")
+    if getattr(spec, "test_drop_fraction", 0.0):
+        raise ConfigError("--containers takes no --test-drop-fraction (use a netem fault)")
     compose_tool()  # DeployError now, not mid-run, if there is no compose tool
 
 
