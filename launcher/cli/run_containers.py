@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 from collections import Counter
@@ -71,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
         watch.ended = "interrupted"
         console.print(f"swarm run: {stop}: stopped every container")
         code = 128 + stop.signo
+    finally:
+        # The clue copies served this run's containers, which are gone: fewer copies
+        # of private keys on disk (`swarm deploy compose` writes them again).
+        shutil.rmtree(compose_file.parent / "secrets", ignore_errors=True)
     finished = _finish(args, manifest, truth, watch, image)
     return finished if code is None else code
 

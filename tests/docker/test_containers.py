@@ -53,6 +53,8 @@ def test_nine_drones_with_two_zombies_fly_as_they_do_locally(
     assert len(set(addresses)) == 9  # each drone its own host on the project network
     assert (mission / "results" / "mission.png").stat().st_size > 10_000
     assert "router listening on" in (mission / "results" / "logs" / "router.out").read_text()
+    assert (mission / "deploy" / "docker-compose.yml").is_file()
+    assert not (mission / "deploy" / "secrets").exists()  # the clue copies went with the run
 
     local = copy_mission(zombie_mission, tmp_path / "local")
     argv = [sys.executable, "-m", "launcher.cli", "run", str(local), "--json"]
