@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from launcher.cli import swarm
+from launcher.deploy.docker import compose_tool
 from tests.docker.conftest import (
     Runs,
     assert_safe,
@@ -98,3 +100,34 @@ def test_each_drone_reads_its_own_clue_alone_and_sigterm_tears_down(
     assert summary["teardown"]["left_behind"] == []
     stopped = [p for p in summary["processes"] if p["stopped_by_launcher"]]
     assert {p["name"] for p in stopped} >= {"router", "drone-3"}
+
+
+def test_the_compose_file_flies_the_mission_by_hand(
+    zombie_mission: Path, tmp_path: Path, image: str
+) -> None:
+    """`swarm deploy compose` and then the compose tool alone, as docs/deploy.md says."""
+    mission = copy_mission(zombie_mission, tmp_path / "by-hand")
+    write = ["deploy", "compose", str(mission), "--zombies", "2", "--time-scale", "20"]
+    assert swarm.main([*write, "--image", image]) == 0
+    tool = [*compose_tool(), "--project-name", f"geoswarm-by-hand-{os.getpid()}"]
+    tool += ["--file", str(mission / "deploy" / "docker-compose.yml")]
+
+    def drones_running() -> bool:
+        listed = subprocess.run([*tool, "ps", "--quiet"], capture_output=True, text=True,
+                                check=True).stdout.split()  # fmt: skip
+        if not listed:
+            return False
+        states = subprocess.run(["docker", "inspect", "--format",
+                                 "{{index .Config.Labels \"org.geoswarm.role\"}} {{.State.Status}}",
+                                 *listed], capture_output=True, text=True, check=True)  # fmt: skip
+        return any(line.split() != ["router", "running"] and "running" in line
+                   for line in states.stdout.splitlines())  # fmt: skip
+
+    try:
+        subprocess.run([*tool, "up", "--detach"], capture_output=True, check=True, timeout=300)
+        wait_until(lambda: not drones_running(), 300, "every drone to exit")
+    finally:
+        subprocess.run([*tool, "down", "--volumes"], capture_output=True, check=False,
+                       timeout=300)  # fmt: skip
+    exits = [e for i in range(9) for e in log_entries(mission, i) if e["event"] == "exit"]
+    assert len(exits) == 9 and all(e["code"] == 0 for e in exits), exits
