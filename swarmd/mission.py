@@ -4,6 +4,14 @@
 only, so there is one definition of each format. Loading is strict (unknown or
 missing keys, wrong types and inconsistent values are `MissionError`s that name the
 problem) and the manifest's authority signature is checked on load.
+
+The authority is pinned by the clue. A manifest carries its own `authority_key`, so
+its signature alone proves only that *someone* signed it: an attacker who edits a
+manifest can re-sign it with a fresh key. Each clue is therefore provisioned by the
+planner with the mission authority's public key, and `load_clue` refuses a manifest
+that this key did not sign. The key, not the manifest's digest, is what is pinned:
+the same key signs the launcher's emitter authorisations (`swarmd.rfenv`), which the
+drone must check too, and a digest would pin only the one file.
 """
 
 from __future__ import annotations
@@ -20,7 +28,8 @@ from swarmd.crypto import Signer, Verifier
 from swarmd.errors import ConfigError, MissionError
 
 MANIFEST_FORMAT = "geoswarm.manifest/1"
-CLUE_FORMAT = "geoswarm.clue/1"
+CLUE_FORMAT = "geoswarm.clue/2"  # /1 had no authority_key
+OLD_CLUE_FORMATS = ("geoswarm.clue/1",)
 TRUTH_FORMAT = "geoswarm.truth/1"
 
 T = TypeVar("T")
@@ -104,13 +113,15 @@ class ClueStep:
 
 @dataclass(frozen=True)
 class Clue:
-    """One drone's secrets: its identity, its signing key and its offsets."""
+    """One drone's secrets: its identity, its signing key, its offsets, and the mission
+    authority's public key it was provisioned with (the pin; see the module doc)."""
 
     format: str
     mission_id: str
     drone_id: int
     private_key: str
     steps: tuple[ClueStep, ...]
+    authority_key: str = ""  # hex Ed25519; "" only in a clue of an older format
 
 
 @dataclass(frozen=True)
@@ -161,10 +172,18 @@ def load_manifest(path: Path) -> Manifest:
 
 
 def load_clue(path: Path, manifest: Manifest) -> Clue:
-    """Load a clue and check it belongs to `manifest` (mission, id, key, shapes)."""
+    """Load a clue and check it belongs to `manifest` (mission, id, key, shapes) and
+    that `manifest` is signed by the authority the clue pins."""
     clue = _load(Clue, path)
+    _check(
+        clue.format not in OLD_CLUE_FORMATS
+        and (clue.format != CLUE_FORMAT or bool(clue.authority_key)),
+        f"{path}: this clue pins no mission authority (planned by an older geoswarm);"
+        " re-plan the mission with `swarm plan`",
+    )
     _check(clue.format == CLUE_FORMAT, f"{path}: format must be {CLUE_FORMAT!r}")
     _check(clue.mission_id == manifest.mission_id, f"{path}: clue is for another mission")
+    check_authority(manifest, clue.authority_key, str(path))
     _check(0 <= clue.drone_id < manifest.drones, f"{path}: drone_id {clue.drone_id} not in roster")
     _check(len(clue.steps) == manifest.waypoints, f"{path}: expected {manifest.waypoints} steps")
     for s, step in enumerate(clue.steps):
@@ -175,6 +194,22 @@ def load_clue(path: Path, manifest: Manifest) -> Clue:
         f"{path}: private key does not match drone {clue.drone_id}'s public key",
     )
     return clue
+
+
+def check_authority(manifest: Manifest, authority_key: str, where: str) -> None:
+    """MissionError unless `manifest` is signed by `authority_key` (the pinned key)."""
+    try:
+        pinned = Verifier.from_hex(authority_key)
+    except MissionError as err:
+        raise MissionError(f"{where}: authority_key: {err}") from None
+    signed = manifest.authority_key == authority_key and pinned.verify(
+        _signature_bytes(manifest.signature), manifest.signed_bytes()
+    )
+    _check(
+        signed,
+        f"{where}: the manifest is not signed by the mission authority this drone was"
+        " provisioned with (edited or replaced manifest?); refusing it",
+    )
 
 
 def load_truth(path: Path, manifest: Manifest) -> Truth:
@@ -246,6 +281,7 @@ def _check(ok: bool, message: str) -> None:
 __all__ = [
     "CLUE_FORMAT",
     "MANIFEST_FORMAT",
+    "OLD_CLUE_FORMATS",
     "TRUTH_FORMAT",
     "Clue",
     "ClueStep",
@@ -255,6 +291,7 @@ __all__ = [
     "Timing",
     "Truth",
     "TruthStep",
+    "check_authority",
     "from_mapping",
     "load_clue",
     "load_manifest",

@@ -237,6 +237,7 @@ def _assemble(
             steps=tuple(
                 ClueStep(_floats(s.points_m[i] - q)) for s, q in zip(steps, previous, strict=True)
             ),
+            authority_key=authority.public_hex,
         )
         for i, signer in enumerate(signers)
     )

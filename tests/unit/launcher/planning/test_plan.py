@@ -50,7 +50,15 @@ def test_plan_writes_public_secret_and_truth_files(mission_dir: Path) -> None:
     assert all(p.stat().st_mode & 0o077 == 0 for p in clue_files)  # secrets are private
     assert not list(mission_dir.rglob(".*"))  # no temporary files left behind
     clue = json.loads(clue_files[0].read_text())
-    assert set(clue) == {"format", "mission_id", "drone_id", "private_key", "steps"}
+    assert set(clue) == {
+        "format",
+        "mission_id",
+        "drone_id",
+        "private_key",
+        "steps",
+        "authority_key",
+    }
+    assert clue["authority_key"] == manifest.authority_key  # the pin
     assert set(clue["steps"][0]) == {"offset_enu_m"}
     assert len(truth.waypoints_enu_m) == 3
 
