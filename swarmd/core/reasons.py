@@ -5,6 +5,9 @@ round (`swarmd.core.round`) and the node (`swarmd.core.node`) all count refusals
 in one `Counter[Reason]` per drone. A `StrEnum`, so a reason counts, logs and
 compares as its string: the values appear in event logs, summaries and docs
 (docs/protocol.md, docs/running.md) and must not change.
+
+Outsiders are counted apart (`swarmd.screen`, docs/security.md §4): the same reasons,
+in a second counter, for what was refused before its sender was authenticated.
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ class Reason(enum.StrEnum):
     # ---- the shell: frames refused before or around the core ---------------------------
     BAD_RF = "bad_rf"  # an RF-environment sample that does not decode
     BUFFER_FULL = "buffer_full"  # an early arrival with no room left to hold it
+    QUEUE_FULL = "queue_full"  # a sample its sender's receive queue had no room for (oldest goes)
+    REPLAY = "replay"  # an authenticated frame again, beyond what an honest sender resends
     TEST_DROPPED = "test_dropped"  # lost on purpose by the intake (a test aid, off by default)
 
     # ---- placement (swarmd.core.placement): the message's step and attempt --------------
