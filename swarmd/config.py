@@ -58,6 +58,8 @@ def load_file(cls: type[T], path: Path) -> T:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ConfigError(f"{path}: cannot read ({err.strerror})") from err
+    except UnicodeDecodeError as err:  # found by fuzz/ (docs/fuzzing.md)
+        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start})") from None
     try:
         data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
     except (json.JSONDecodeError, tomllib.TOMLDecodeError, RecursionError) as err:
