@@ -41,7 +41,8 @@ from launcher.deploy.docker import (
 
 ROOT = Path(__file__).resolve().parents[2]
 REGISTRY_BASE = "python:3.11-slim-bookworm"  # the Dockerfile's default ARG BASE
-LEFT_OUT = frozenset({"matplotlib"})
+# Not in the image: plots are drawn, and certificates issued, by the launcher on the host.
+LEFT_OUT = frozenset({"matplotlib", "cryptography"})
 SOURCE_LABEL = "org.geoswarm.source"
 BASE_LABEL = "org.geoswarm.base"
 SOURCES = ("swarmd", "launcher", "adversary")

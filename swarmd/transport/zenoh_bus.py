@@ -33,7 +33,7 @@ import os
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +41,7 @@ import zenoh
 
 from swarmd.core.messages import DroneId
 from swarmd.errors import ConfigError, TransportError
-from swarmd.transport import keys
+from swarmd.transport import keys, tls
 
 DEFAULT_LEASE_S = 1.0
 DEFAULT_QUEUE_LIMIT = 65_536
@@ -76,8 +76,14 @@ def zenoh_config(
     config_file: Path | None = None,
     lease_s: float = DEFAULT_LEASE_S,
     multicast: bool | None = None,
+    tls_files: tls.TLSFiles | None = None,
+    access_control: Mapping[str, Any] | None = None,
 ) -> zenoh.Config:
     """A zenoh.Config for one geoswarm node.
+
+    With `tls_files` every endpoint is a `tls/` one (`tcp/` is rewritten, others are
+    refused) and the links use mutual TLS from those files (`swarmd.transport.tls`);
+    `access_control` is a router's ACL (`swarmd.transport.acl.router_acl`).
 
     Precedence: `config_file` (JSON5, e.g. with TLS or user-password authentication)
     is loaded first and passed through untouched. Each of our settings (mode, connect
@@ -95,6 +101,8 @@ def zenoh_config(
         raise ConfigError(f"lease must be positive, got {lease_s}")
     for endpoint in (*connect, *listen):
         _check_endpoint(endpoint)
+    if tls_files is not None:
+        connect, listen = [tls.endpoint(e) for e in connect], [tls.endpoint(e) for e in listen]
     config = _load(config_file)
     default = zenoh.Config()
     ours: dict[str, Any] = {
@@ -110,11 +118,39 @@ def zenoh_config(
         ours["listen/endpoints"] = list(listen)
     if multicast is not None:
         ours["scouting/multicast/enabled"] = multicast
+    if tls_files is not None:
+        serves = bool(listen) or mode == "router"
+        ours |= tls.settings(tls_files, listen=serves, connect=bool(connect))
+        ours["transport/link/tls/close_link_on_expiration"] = True
+        if not listen:  # zenoh's default listener for a peer or router would be plain tcp
+            ours["listen/endpoints"] = []
+    if access_control is not None:
+        ours["access_control"] = dict(access_control)
     for key, value in ours.items():
         if config.get_json(key) == default.get_json(key):
             text = value if isinstance(value, str) and value.startswith("{") else json.dumps(value)
             _insert(config, key, text)
     return config
+
+
+def tls_client_config(
+    ca: Path,
+    cert: Path | None,
+    key: Path | None,
+    connect: Sequence[str],
+    *,
+    check: bool = True,
+) -> zenoh.Config:
+    """A client config that dials `connect` over TLS, trusting CA certificate `ca` and
+    presenting `cert`/`key` (None, None: no certificate, as an outsider would).
+
+    With `check` the files are checked first (`swarmd.transport.tls.check`: ConfigError
+    for an unreadable, exposed or expired file); `check=False` passes any files to zenoh
+    untouched, for attacks that try a stolen or foreign certificate."""
+    files = tls.TLSFiles(ca, cert, key)
+    if check:
+        tls.check(files)
+    return zenoh_config("client", connect=connect, multicast=False, tls_files=files)
 
 
 ZenohConfig = zenoh.Config  # for modules that pass configs along without importing zenoh
