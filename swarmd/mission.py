@@ -217,6 +217,11 @@ def load_truth(path: Path, manifest: Manifest) -> Truth:
     _check(truth.format == TRUTH_FORMAT, f"{path}: format must be {TRUTH_FORMAT!r}")
     _check(truth.mission_id == manifest.mission_id, f"{path}: truth is for another mission")
     _check(len(truth.waypoints_enu_m) == manifest.waypoints, f"{path}: wrong number of waypoints")
+    _check(len(truth.steps) == manifest.waypoints, f"{path}: expected {manifest.waypoints} steps")
+    for s, (q, step) in enumerate(zip(truth.waypoints_enu_m, truth.steps, strict=True)):
+        _check_vector(q, manifest.dim, f"{path}: waypoints_enu_m[{s}]")
+        _check_vector(step.centre_enu_m, manifest.dim, f"{path}: steps[{s}].centre_enu_m")
+        _check(step.radius_m >= 0, f"{path}: steps[{s}].radius_m must be non-negative")
     return truth
 
 
