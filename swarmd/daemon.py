@@ -52,6 +52,7 @@ from swarmd.core.node import Node, Phase
 from swarmd.core.randomness import Randomness
 from swarmd.core.reasons import Reason
 from swarmd.crypto import PairwiseMacs, Signer
+from swarmd.disclosure import PositionDisclosure
 from swarmd.errors import PeerMisbehaved
 from swarmd.eventlog import EventLog
 from swarmd.hooks import HookOutput, OutgoingHook, Post, WakeAfter
@@ -130,6 +131,7 @@ class Daemon:
         rng: Randomness | None = None,
         on_action: Callable[[ev.Action, float], None] | None = None,
         on_telemetry: Callable[[float], None] | None = None,
+        disclosure: PositionDisclosure | None = None,
     ) -> None:
         self.manifest, self.bus, self.vehicle, self.log = manifest, bus, vehicle, log
         self.config = config or DaemonConfig()
@@ -143,6 +145,8 @@ class Daemon:
         self.decoder = codec.Decoder.from_manifest(manifest)
         self.macs = PairwiseMacs(self.signer, manifest.drone_keys, self.me, self.mission)
         self.roster = self.node.params.roster
+        # What telemetry (and the GCS, which shares it) may show: nothing ahead of a Reveal.
+        self.disclosure = disclosure or PositionDisclosure(vehicle, manifest.waypoints)
         # Checked once: a runtime Protocol check costs a look-up per member, every turn.
         self._autopilot = vehicle if isinstance(vehicle, AutopilotVehicle) else None
         self._ap_reading: tuple[float, float] | None = None  # (wall, autopilot s)
@@ -377,6 +381,7 @@ class Daemon:
                 self._publish(action.message, now)
             elif isinstance(action, ev.FlyTo):
                 self._quiet_left_decides(action.step)
+                self.disclosure.flying(action.step)
                 self.vehicle.goto(action.target_enu_m)
                 self.log.write(eventlog.Fly(action.step, action.target_enu_m), now)
             else:
@@ -439,6 +444,7 @@ class Daemon:
         frame = codec.frame(codec.encode(post.payload, self.signer), self.macs)
         self.bus.publish(key, frame, post.to)
         if isinstance(post.payload, Reveal):
+            self.disclosure.revealed(h.step)
             now = self.mission_time(self.clock())
             self.log.write(eventlog.Revealed(h.step, h.attempt), now)
 
@@ -459,7 +465,8 @@ class Daemon:
             "step": self.node.step,
             "attempt": self.node.attempt,
             "phase": self.node.phase.value,
-            "pos_enu_m": list(self.vehicle.position_enu_m),
+            "pos_enu_m": list(self.disclosure.position_enu_m()),
+            "withheld": self.disclosure.withholding,
             "t_mission": now,
         }
         self.bus.publish(keys.telemetry(self.mission, self.me), msgpack.packb(report))

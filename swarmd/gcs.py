@@ -5,7 +5,9 @@ autopilot (so a ground station draws it as a vehicle), and sends:
 
   HEARTBEAT            every HEARTBEAT_PERIOD_S wall seconds
   GLOBAL_POSITION_INT  on every telemetry tick of the daemon (0.25 s wall): where the
-                       vehicle is, mission ENU turned into WGS-84 with the manifest's origin
+                       vehicle may be shown to be (`swarmd.disclosure`: from a flight to
+                       its secret point until its Reveal, the last public position, at
+                       rest), mission ENU turned into WGS-84 with the manifest's origin
   STATUSTEXT           one per decision, abstention, withdrawal, exclusion, abort, finish
 
 That works with any vehicle, the kinematic one included: a ground station shows the
@@ -31,6 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
+from swarmd.disclosure import PositionDisclosure
 from swarmd.errors import ConfigError
 from swarmd.geodesy import enu_to_geodetic
 from swarmd.mission import Origin
@@ -168,8 +171,11 @@ class GCSTelemetry:
         send: Callable[[bytes], None],
         *,
         clock: Callable[[], float] = time.monotonic,
+        disclosure: PositionDisclosure | None = None,
     ) -> None:
         self.vehicle, self.origin, self.send, self.clock = vehicle, origin, send, clock
+        self.disclosure = disclosure
+        self._shown_changes = 0
         self.encoder = GCSEncoder(system_id(drone))
         self.autopilot = vehicle if isinstance(vehicle, AutopilotVehicle) else None
         self.active = False  # the mission clock is running and the mission not over
@@ -195,9 +201,18 @@ class GCSTelemetry:
             self.send(self.encoder.heartbeat(active=self.active, armed=self._armed()))
         if self.autopilot is not None and self.autopilot.autopilot_state not in _AIRBORNE:
             return  # before its EKF has a position, an autopilot's estimate is nowhere
-        pos = tuple(float(x) for x in self.vehicle.position_enu_m)
+        pos = self._position()
         boot_ms = round((wall - self._booted_s) * 1000)
         self.send(self.encoder.position(pos, self._velocity(pos, now_s), self.origin, boot_ms))
+
+    def _position(self) -> tuple[float, ...]:
+        if self.disclosure is None:
+            return tuple(float(x) for x in self.vehicle.position_enu_m)
+        if self.disclosure.changes != self._shown_changes:
+            # Withheld or disclosed since the last tick: the shown position jumped, and
+            # a velocity across the jump would be made up (or point at the secret).
+            self._shown_changes, self._last = self.disclosure.changes, None
+        return self.disclosure.position_enu_m()
 
     def _velocity(self, pos: tuple[float, ...], now_s: float | None) -> tuple[float, ...]:
         last, self._last = self._last, None if now_s is None else (now_s, pos)

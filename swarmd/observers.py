@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 from swarmd.core import events as ev
 from swarmd.core.messages import DroneId
+from swarmd.disclosure import PositionDisclosure
 from swarmd.errors import ConfigError
 from swarmd.eventlog import EventLog
 from swarmd.mission import Origin
@@ -44,16 +45,25 @@ class DroneObservers:
 
     @classmethod
     def open(
-        cls, drone: DroneId, vehicle: Vehicle, log: EventLog, origin: Origin, gcs_url: str | None
+        cls,
+        drone: DroneId,
+        vehicle: Vehicle,
+        log: EventLog,
+        origin: Origin,
+        gcs_url: str | None,
+        *,
+        disclosure: PositionDisclosure | None = None,
     ) -> DroneObservers:
-        """The observers of `drone`; with `gcs_url`, a socket towards the ground station."""
+        """The observers of `drone`; with `gcs_url`, a socket towards the ground station,
+        which shows the position `disclosure` allows (`swarmd.disclosure`)."""
         recorder = VehicleRecorder(vehicle, log)
         if gcs_url is None:
             return cls(recorder)
         from swarmd.gcs import GCSTelemetry, UDPSender
 
         sender = UDPSender(gcs_url)
-        return cls(recorder, GCSTelemetry(drone, vehicle, origin, sender.send), sender)
+        gcs = GCSTelemetry(drone, vehicle, origin, sender.send, disclosure=disclosure)
+        return cls(recorder, gcs, sender)
 
     def watch(self, should_stop: Callable[[], bool]) -> Callable[[], bool]:
         """`should_stop` for the autopilot's preparation, ticking every observer."""

@@ -220,7 +220,15 @@ def test_telemetry_is_published_a_few_times_a_second(
         if k == keys.telemetry(planned.manifest.mission_id, DroneId(1))
     ]
     assert 1 <= len(reports) / wall_s <= 5
-    assert set(reports[-1]) == {"drone", "step", "attempt", "phase", "pos_enu_m", "t_mission"}
+    assert set(reports[-1]) == {
+        "drone",
+        "step",
+        "attempt",
+        "phase",
+        "pos_enu_m",
+        "withheld",
+        "t_mission",
+    }
 
 
 def test_the_loop_wakes_for_fixes_only_while_the_core_uses_them(
