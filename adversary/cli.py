@@ -6,6 +6,11 @@
     swarm-adversary emitter --manifest DIR/manifest.json --kind jam|spoof --id NAME
                             --pos E,N[,U] --range M [--drift DE,DN[,DU] --max M]
                             [--for S] [--period S] [--zenoh-connect ENDPOINT ...]
+                            [--tls DIR]
+    swarm-adversary outsider sniff|replay|forge|garbage|flood|impersonate|rf
+                             --manifest DIR/manifest.json [--for S] [--rate HZ]
+                             [--start-after S] [--stats FILE] [--out FILE] [--stolen-clue FILE]
+                             [--zenoh-connect ENDPOINT ...]
 
 `zombie` is a compromised insider: the real drone daemon (`swarmd.daemon.Daemon`)
 with its real clue and key, whose outgoing messages pass through a lying behaviour
@@ -16,6 +21,12 @@ daemon's: 0 finished, 1 aborted, 2 bad usage or input, 128 + N after signal N.
 `emitter` is a GNSS jammer or spoofer (`adversary.emitter`): an outsider with no key,
 acting on the drones' receivers through the simulated RF environment. It switches
 itself off before it exits: 0 after `--for` seconds, 128 + N after signal N.
+Under `--tls DIR` it presents DIR/emitter-<id>.pem, which the router's ACL lets put
+on its own RF key alone. A zombie's `--tls` is swarmd's: the drone's own certificate.
+
+`outsider` is an attacker with no key and no certificate (`adversary.outsider`): it
+sniffs, replays, forges, sends garbage, floods, impersonates or fakes emitters. Exit:
+0 after `--for` seconds, 128 + N after signal N, 1 if refused at connect, 2 bad usage.
 """
 
 from __future__ import annotations
@@ -31,6 +42,7 @@ from typing import Literal
 import numpy as np
 
 import swarmd.without_openssl  # noqa: F401 - before numpy.random imports hashlib
+from adversary import outsider
 from adversary.behaviours import BEHAVIOURS, Coalition
 from adversary.emitter import broadcast, check_emitter
 from adversary.zombie import ZombieHook
@@ -40,7 +52,7 @@ from swarmd.core.messages import DroneId
 from swarmd.daemon import EXIT_CRASHED
 from swarmd.errors import ConfigError, SwarmError
 from swarmd.mission import Clue, Manifest, load_clue, load_manifest, protocol_params
-from swarmd.transport import keys
+from swarmd.transport import keys, tls
 from swarmd.transport.zenoh_bus import publisher_session, zenoh_config
 from swarmd.vehicle import rf
 
@@ -87,6 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
     emitter.add_argument("--mode", choices=("client", "peer"), default="client")
     emitter.add_argument("--no-multicast", action="store_true")
     emitter.add_argument("--zenoh-config", type=Path, help="zenoh JSON5 config; its keys win")
+    emitter.add_argument(
+        "--tls", type=Path, metavar="DIR", help="mutual TLS with DIR/ca.pem, DIR/emitter-<id>.*"
+    )
+    outsider.add_parser(sub)
     return parser
 
 
@@ -98,6 +114,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             if rest:
                 raise ConfigError(f"unrecognized arguments: {' '.join(rest)}")
             return run_emitter(own)
+        if own.command == "outsider":
+            if rest:
+                raise ConfigError(f"unrecognized arguments: {' '.join(rest)}")
+            return outsider.main(own)
         daemon_args = swarmd_cli.build_parser().parse_args(rest)
         swarmd_cli.check_args(daemon_args)
         manifest = load_manifest(daemon_args.manifest)
@@ -167,6 +187,7 @@ def run_emitter(args: argparse.Namespace) -> int:
         connect=args.zenoh_connect,
         config_file=args.zenoh_config,
         multicast=False if args.no_multicast else None,
+        tls_files=_emitter_tls(args.tls, emitter.emitter_id, manifest.mission_id),
     )
     with publisher_session(config) as put:
         signals = swarmd_cli.catch_signals()
@@ -179,6 +200,12 @@ def run_emitter(args: argparse.Namespace) -> int:
             should_stop=lambda: bool(signals),
         )
     return 128 + signals[0] if signals else 0
+
+
+def _emitter_tls(tls_dir: Path | None, emitter_id: str, mission_id: str) -> tls.TLSFiles | None:
+    if tls_dir is None:
+        return None
+    return tls.identity(tls_dir, tls.emitter_name(emitter_id), mission_id=mission_id)
 
 
 def _coalition(text: str | None, drones: int) -> set[DroneId]:

@@ -2,7 +2,9 @@
 
     swarm deploy build [--rebuild] [--base IMAGE] [--json]
     swarm deploy compose DIR [--zombies F --strategy S --emitters FILE --faults FILE]
-                             [--out FILE] [--image TAG] [flags of `swarm run`]
+                             [--out FILE] [--image TAG] [--no-tls] [flags of `swarm run`]
+    swarm deploy certs DIR [--emitters FILE] [--observer NAME ...] [--router-host HOST ...]
+                           [--days N]
 
 `build` makes `geoswarm:<version>` (launcher.deploy.image): from a registry's
 Python base where one answers, else from a debootstrapped Debian base that it builds
@@ -13,7 +15,13 @@ how long it took and the image's size.
 `docker-compose -f DIR/deploy/docker-compose.yml up` (or `docker compose`) runs by
 hand: a router, one container per drone, the zombies and the emitters, with each
 clue given to its own drone alone and the logs in DIR/results/logs as `swarm run`
-writes them (docs/deploy.md).
+writes them (docs/deploy.md). Its services use mutual TLS and the router's ACL
+unless `--no-tls`, with certificates issued into DIR/tls if absent.
+
+`certs` issues the mission's PKI into DIR/tls (`launcher.deploy.pki`): the CA, and a
+key and certificate for the router, the launcher, every drone, every emitter of
+`--emitters` and every `--observer`. What exists is kept; only what is missing is
+issued (docs/security.md).
 
 Exit: 0 done, 1 the build or docker failed, 2 bad usage or input.
 """
@@ -26,6 +34,7 @@ import sys
 from pathlib import Path
 
 from adversary.behaviours import BEHAVIOURS
+from adversary.emitter import load_emitters
 from launcher.cli import run as run_cli
 from launcher.deploy.docker import DeployError, docker_missing
 from launcher.deploy.image import ensure_image
@@ -33,6 +42,7 @@ from launcher.runner import compose as compose_file
 from launcher.runner.faults import load_schedule
 from swarmd.config import to_mapping
 from swarmd.errors import ConfigError
+from swarmd.transport import tls
 
 EXIT_FAILED = 1
 
@@ -58,7 +68,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     write.add_argument("--faults", type=Path, help="fault schedule it must be able to carry out")
     write.add_argument("--out", type=Path, help="default DIR/deploy/docker-compose.yml")
     write.add_argument("--image", help="image tag (default geoswarm:<version>)")
+    write.add_argument("--no-tls", action="store_true", help="plain TCP, no certificates or ACL")
     write.set_defaults(deploy_handler=_compose)
+    certs = sub.add_parser("certs", help="issue the mission's CA and certificates (DIR/tls)")
+    certs.add_argument("mission", type=Path, help="mission directory written by `swarm plan`")
+    certs.add_argument("--emitters", type=Path, help="JSON/TOML file of the GNSS emitters")
+    certs.add_argument(
+        "--observer", action="append", default=[], metavar="NAME", help="a listener, repeatable"
+    )
+    certs.add_argument(
+        "--router-host",
+        action="append",
+        default=[],
+        metavar="HOST",
+        help="another name or address clients dial the router by, repeatable",
+    )
+    certs.add_argument("--days", type=int, default=90, help="validity of new certificates")
+    certs.set_defaults(deploy_handler=_certs)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -100,6 +126,30 @@ def _compose(args: argparse.Namespace) -> int:
     return 0
 
 
+def _certs(args: argparse.Namespace) -> int:
+    from launcher.deploy import pki
+
+    manifest, _ = run_cli._load(args.mission)
+    if args.emitters is not None and not args.emitters.is_file():
+        raise ConfigError(f"--emitters {args.emitters}: no such file")
+    emitters = [] if args.emitters is None else load_emitters(args.emitters, manifest)
+    names = pki.identities(manifest.drones, [e.emitter_id for e in emitters], args.observer)
+    tls_dir = args.mission / pki.TLS_DIR
+    router = tls.cert_path(tls_dir, tls.ROUTER)
+    if args.router_host and router.is_file():
+        router.unlink()  # issued again below, naming the new hosts too
+    issued = pki.issue(
+        tls_dir,
+        manifest.mission_id,
+        names,
+        router_hosts=args.router_host,
+        validity_days=args.days,
+    )
+    kept = len(issued.names) - len(issued.created)
+    print(f"{tls_dir}: {len(issued.created)} certificates issued, {kept} kept")
+    return 0
+
+
 def _as_run_flags(args: argparse.Namespace) -> argparse.Namespace:
     """`args` over the defaults of every `swarm run` flag, so that `swarm_spec` reads
     the same flags as `swarm run --containers` (and those `compose` does not offer)."""
@@ -108,6 +158,7 @@ def _as_run_flags(args: argparse.Namespace) -> argparse.Namespace:
     flags = parser.parse_args([str(args.mission)])
     for name, value in vars(args).items():
         setattr(flags, name, value)
+    flags.tls = not args.no_tls  # a compose file is for containers: TLS unless told not
     return flags
 
 

@@ -34,6 +34,7 @@ from swarmd.errors import ConfigError
 from swarmd.transport import tls
 
 DEFAULT_VALIDITY_DAYS = 90
+TLS_DIR = "tls"
 CA_KEY = "ca.key"
 SECRET_MODE = 0o600
 PUBLIC_MODE = 0o644
@@ -64,6 +65,39 @@ def identities(
     if len(set(names)) != len(names):
         raise ConfigError(f"duplicate certificate names in {', '.join(names)}")
     return tuple(names)
+
+
+def ensure(
+    mission_dir: Path,
+    mission_id: str,
+    drones: int,
+    *,
+    emitters: Iterable[str] = (),
+    observers: Iterable[str] = (),
+    router_hosts: Sequence[str] = (),
+) -> Path:
+    """The mission's tls/ directory, with a certificate for everyone a run starts (the
+    router, the launcher, every drone, `emitters`, `observers`): what is missing is
+    issued, and a router certificate that does not name every one of `router_hosts`
+    is issued again. Returns mission_dir/tls."""
+    tls_dir = mission_dir / TLS_DIR
+    names = identities(drones, emitters, observers)
+    router_cert = tls.cert_path(tls_dir, tls.ROUTER)
+    if router_cert.is_file() and not set(router_hosts) <= _hosts(router_cert):
+        router_cert.unlink()
+    issue(tls_dir, mission_id, names, router_hosts=router_hosts)
+    return tls_dir
+
+
+def _hosts(cert_path: Path) -> set[str]:
+    """The DNS names and IP addresses a certificate names (empty if it cannot be read)."""
+    try:
+        cert = x509.load_pem_x509_certificate(cert_path.read_bytes())
+        sans = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    except (OSError, ValueError, x509.ExtensionNotFound):
+        return set()
+    names = set(sans.get_values_for_type(x509.DNSName))
+    return names | {str(ip) for ip in sans.get_values_for_type(x509.IPAddress)}
 
 
 def issue(

@@ -18,6 +18,10 @@ policies, the image's uid) are data, in deploy/compose.json.
 - Logs: each drone's log file DIR/results/logs/drone-<i>.jsonl is bind-mounted into
   its own container (and no other), so the live view, summary and plot of
   `swarm run` read them as they do for processes.
+- TLS (unless the spec has no `tls_dir`: `--no-tls`): every service gets the
+  mission CA and its own key and certificate as compose secrets (staged copies,
+  mode 0400, under /run/secrets), and runs with `--tls /run/secrets`; the routers also
+  get the manifest and the emitters' certificates, for the ACL (docs/security.md).
 - NET_ADMIN is added only to the drones a netem fault of the schedule degrades.
 """
 
@@ -37,10 +41,12 @@ from launcher.runner.local import SwarmSpec
 from swarmd.config import write_bytes_atomic
 from swarmd.core.messages import DroneId
 from swarmd.mission import Manifest
+from swarmd.transport import tls
 
 IN_MANIFEST = "/mission/manifest.json"
 IN_ZENOH = "/mission/zenoh.json5"
 IN_LOGS = "/logs"
+IN_SECRETS = "/run/secrets"
 BACKBONE = "backbone"
 ROLE_LABEL = "org.geoswarm.role"
 DRONE_LABEL = "org.geoswarm.drone"
@@ -73,6 +79,7 @@ class ComposePlan:
     user: str  # "uid:gid" every service runs as
     owner: tuple[int, int] | None  # hand staged files to this uid:gid (we are root)
     template: dict[str, Any]
+    mission_id: str = ""
 
     @classmethod
     def create(
@@ -98,6 +105,7 @@ class ComposePlan:
             user=user,
             owner=owner,
             template=template,
+            mission_id=manifest.mission_id,
         )
 
     @property
@@ -131,6 +139,7 @@ def write(plan: ComposePlan, out: Path | None = None) -> Path:
     it mounts and fresh, empty log files; returns the file's path."""
     path = (out or plan.default_path()).resolve()
     path.parent.mkdir(parents=True, exist_ok=True)
+    _ensure_certificates(plan)
     _stage_secrets(plan, path.parent / "secrets")
     _fresh_logs(plan)
     write_bytes_atomic(path, yamltext.dumps(document(plan, path.parent)).encode("utf-8"))
@@ -158,6 +167,8 @@ def document(plan: ComposePlan, base: Path) -> dict[str, Any]:
         for s in plan.sites
         for d in s.drones
     }
+    for name in _tls_files(plan):
+        secrets[name] = {"file": _relative(base / "secrets" / name, base)}
     return {"services": services, "networks": networks, "secrets": secrets}
 
 
@@ -187,8 +198,13 @@ def _router(plan: ComposePlan, site: Site, base: Path) -> dict[str, Any]:
         command += ["--connect", f"tcp/{hub.router}:{plan.port}"]
     service = _role(plan, "router")
     service["command"] = command + _zenoh_flag(plan)
-    if plan.spec.zenoh_config is not None:
-        service["volumes"] = _zenoh_volume(plan, base)
+    volumes = _zenoh_volume(plan, base)
+    if plan.spec.tls_dir is not None:
+        service["command"] += ["--tls", IN_SECRETS, "--manifest", IN_MANIFEST]
+        volumes.insert(0, f"{_relative(plan.spec.manifest_path, base)}:{IN_MANIFEST}:ro")
+        service["secrets"] = _tls_secrets(plan, tls.ROUTER, everyone=True)
+    if volumes:
+        service["volumes"] = volumes
     service["networks"] = [site.network] + ([BACKBONE] if len(plan.sites) > 1 else [])
     service["labels"] = {ROLE_LABEL: "router"}
     return service
@@ -217,6 +233,7 @@ def _drone(plan: ComposePlan, drone: DroneId, base: Path) -> dict[str, Any]:
         "--no-multicast",
         *_client_flags(plan, plan.site_of(drone)),
         *_zenoh_flag(plan),
+        *_tls_flag(plan),
     ]  # fmt: skip
     service = _role(plan, role, log=log)
     service["command"] = command
@@ -225,7 +242,7 @@ def _drone(plan: ComposePlan, drone: DroneId, base: Path) -> dict[str, Any]:
         f"{_relative(s.log_dir / f'{name}.jsonl', base)}:{log}",
         *_zenoh_volume(plan, base),
     ]
-    service["secrets"] = [_secret(drone)]
+    service["secrets"] = [_secret(drone), *_tls_secrets(plan, tls.drone_name(drone))]
     service["networks"] = [plan.site_of(drone).network]
     service["depends_on"] = {plan.site_of(drone).router: {"condition": "service_healthy"}}
     service["labels"] = {ROLE_LABEL: role, DRONE_LABEL: str(int(drone))}
@@ -239,7 +256,9 @@ def _emitter(plan: ComposePlan, emitter: Any, base: Path) -> dict[str, Any]:
     command = ["swarm-adversary", "emitter", "--manifest", IN_MANIFEST, *emitter_flags(emitter)]
     command += ["--no-multicast", *_client_flags(plan, hub), *_zenoh_flag(plan)]
     service = _role(plan, "emitter")
-    service["command"] = command
+    service["command"] = command + _tls_flag(plan)
+    if plan.spec.tls_dir is not None:
+        service["secrets"] = _tls_secrets(plan, tls.emitter_name(emitter.emitter_id))
     service["volumes"] = [
         f"{_relative(plan.spec.manifest_path, base)}:{IN_MANIFEST}:ro",
         *_zenoh_volume(plan, base),
@@ -263,6 +282,44 @@ def _zenoh_volume(plan: ComposePlan, base: Path) -> list[str]:
     return [] if config is None else [f"{_relative(config, base)}:{IN_ZENOH}:ro"]
 
 
+def _tls_flag(plan: ComposePlan) -> list[str]:
+    return ["--tls", IN_SECRETS] if plan.spec.tls_dir is not None else []
+
+
+def _tls_secrets(plan: ComposePlan, name: str, *, everyone: bool = False) -> list[str]:
+    """The TLS secrets of identity `name`: the CA, its certificate and key (and for
+    a router, `everyone`, the other certificates: its ACL names their holders)."""
+    if plan.spec.tls_dir is None:
+        return []
+    own = [tls.CA_CERT, f"{name}.pem", f"{name}.key"]
+    others = [f for f in _tls_files(plan) if f.endswith(".pem") and f not in own]
+    return own + (others if everyone else [])
+
+
+def _tls_files(plan: ComposePlan) -> list[str]:
+    """Every file of the run's identities the services get from tls/ (never the CA key)."""
+    if plan.spec.tls_dir is None:
+        return []
+    names = [tls.ROUTER, *(tls.drone_name(d) for s in plan.sites for d in s.drones)]
+    names += [tls.emitter_name(e.emitter_id) for e in plan.spec.emitters]
+    return [tls.CA_CERT, *(f"{n}{suffix}" for n in names for suffix in (".pem", ".key"))]
+
+
+def _ensure_certificates(plan: ComposePlan) -> None:
+    """Issue what the run lacks; the router's certificate names every site's router."""
+    if plan.spec.tls_dir is None:
+        return
+    from launcher.deploy import pki  # cryptography: on the host only, never in the image
+
+    pki.ensure(
+        plan.mission_dir,
+        plan.mission_id,
+        plan.spec.drones,
+        emitters=[e.emitter_id for e in plan.spec.emitters],
+        router_hosts=[s.router for s in plan.sites],
+    )
+
+
 def _secret(drone: DroneId) -> str:
     return f"drone-{int(drone)}-clue"
 
@@ -283,6 +340,11 @@ def _stage_secrets(plan: ComposePlan, folder: Path) -> None:
             copy = folder / f"drone-{int(drone)}.json"
             write_bytes_atomic(copy, clue.read_bytes(), mode=0o400)
             _hand_over(plan, copy)
+    for name in _tls_files(plan):
+        assert plan.spec.tls_dir is not None
+        copy = folder / name
+        write_bytes_atomic(copy, (plan.spec.tls_dir / name).read_bytes(), mode=0o400)
+        _hand_over(plan, copy)
 
 
 def _fresh_logs(plan: ComposePlan) -> None:

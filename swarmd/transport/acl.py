@@ -30,6 +30,7 @@ on `geoswarm/<m>/**`, and a put on `.../s/3/commit/2` a rule like `.../s/*/*/2`.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 from typing import Any
 
 from swarmd.core.messages import DroneId
@@ -121,6 +122,19 @@ def router_acl(
         "subjects": subjects,
         "policies": policies,
     }
+
+
+def issued_names(tls_dir: Path) -> tuple[list[str], list[str]]:
+    """The emitter ids and observer names with a certificate in `tls_dir`: the launcher
+    issues one for each emitter it launches (`launcher.deploy.pki`), and only those
+    may act on the RF topic."""
+    emitters = _suffixes(tls_dir, tls.emitter_name(""))
+    observers = _suffixes(tls_dir, tls.observer_name(""))
+    return emitters, observers
+
+
+def _suffixes(tls_dir: Path, prefix: str) -> list[str]:
+    return sorted(p.stem.removeprefix(prefix) for p in tls_dir.glob(f"{prefix}*.pem"))
 
 
 def _drone_puts(mission: str, me: DroneId) -> list[str]:

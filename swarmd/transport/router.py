@@ -9,9 +9,11 @@ tokens and subscriptions on the new link.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
+from swarmd.transport import tls
 from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, ZenohConfig, router_session, zenoh_config
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
@@ -25,9 +27,13 @@ def router_config(
     config_file: Path | None = None,
     lease_s: float = DEFAULT_LEASE_S,
     multicast: bool | None = None,
+    tls_files: tls.TLSFiles | None = None,
+    access_control: Mapping[str, Any] | None = None,
 ) -> ZenohConfig:
     """The router's config: `zenoh_config` in router mode (same precedence rules);
-    `connect` lists other routers to join, for a swarm spread over sites."""
+    `connect` lists other routers to join, for a swarm spread over sites. Under TLS
+    (`tls_files`, the router's own identity) it listens on tls/ only, and enforces
+    `access_control` (`swarmd.transport.acl.router_acl`) on every link."""
     return zenoh_config(
         "router",
         listen=listen,
@@ -35,6 +41,8 @@ def router_config(
         config_file=config_file,
         lease_s=lease_s,
         multicast=multicast,
+        tls_files=tls_files,
+        access_control=access_control,
     )
 
 

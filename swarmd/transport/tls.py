@@ -32,7 +32,7 @@ from swarmd.errors import ConfigError
 CA_CERT = "ca.pem"
 ROUTER = "router"
 LAUNCHER = "launcher"
-_NAME = re.compile(r"[a-z0-9][a-z0-9_.-]{0,62}")
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,62}")
 _PEM = re.compile(rb"-----BEGIN CERTIFICATE-----\s*([A-Za-z0-9+/=\s]+?)-----END CERTIFICATE-----")
 _CN_OID = bytes.fromhex("550403")  # 2.5.4.3, commonName
 _SEQUENCE, _SET, _OID = 0x30, 0x31, 0x06
@@ -55,9 +55,7 @@ def observer_name(observer: str) -> str:
 def check_name(name: str) -> str:
     """`name` if it can be a common name and a file name here; else ConfigError."""
     if not _NAME.fullmatch(name):
-        raise ConfigError(
-            f"certificate name {name!r}: use lower-case letters, digits, '-', '_' or '.'"
-        )
+        raise ConfigError(f"certificate name {name!r}: use letters, digits, '-', '_' or '.'")
     return name
 
 
