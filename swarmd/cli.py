@@ -5,6 +5,10 @@
            [--no-multicast] [--zenoh-config FILE] [--vehicle kinematic|ardupilot]
            [--mavlink URL] [--on-finish land|rtl|hold] [--altitude-m M] [--ready-timeout S]
            [--log FILE] [--time-scale X] [--start-wait S] [--lease S] [--gcs udpout:HOST:PORT]
+           [--tls DIR]
+
+With `--tls DIR` (the mission's tls/ directory, `swarm deploy certs`) every link is
+mutual TLS with the drone's own certificate DIR/drone-<i>.pem (`swarmd.transport.tls`).
 
 With an autopilot (`--vehicle ardupilot --mavlink URL`) the vehicle is connected,
 armed and airborne before the drone joins the bus (`swarmd.vehicle.autopilot`), and
@@ -40,7 +44,7 @@ from swarmd.hooks import OutgoingHook
 from swarmd.intake import DeliberateLoss
 from swarmd.mission import Clue, Manifest, load_clue, load_manifest
 from swarmd.observers import DroneObservers, check_gcs_url
-from swarmd.transport import keys
+from swarmd.transport import keys, tls
 from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, ZenohBus, zenoh_config
 from swarmd.vehicle import kinematic as _kinematic  # noqa: F401 - registers 'kinematic'
 from swarmd.vehicle.autopilot import ON_FINISH, AutopilotOptions, AutopilotVehicle
@@ -66,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-multicast", action="store_true", help="disable multicast scouting")
     p.add_argument(
         "--zenoh-config", type=Path, help="zenoh JSON5 config (TLS, auth...); its keys win"
+    )
+    p.add_argument(
+        "--tls", type=Path, metavar="DIR", help="mutual TLS with DIR/ca.pem, DIR/drone-<i>.*"
     )
     p.add_argument("--vehicle", default="kinematic", help="vehicle backend")
     p.add_argument("--mavlink", metavar="URL", help="the autopilot's pymavlink connection")
@@ -151,6 +158,9 @@ def run_drone(
     `args` are this parser's; a zombie passes its hook and the coalition's key
     expression in `extra_subscriptions` (its samples reach `outgoing.observe`)."""
     me = DroneId(clue.drone_id)
+    tls_files = None
+    if args.tls is not None:  # checked before anything starts: one line, exit 2
+        tls_files = tls.identity(args.tls, tls.drone_name(me), mission_id=manifest.mission_id)
     vehicle = make_vehicle(args.vehicle, vehicle_spec(args, manifest, clue.drone_id))
     config = zenoh_config(
         args.mode,
@@ -159,6 +169,7 @@ def run_drone(
         config_file=args.zenoh_config,
         lease_s=args.lease,
         multicast=False if args.no_multicast else None,
+        tls_files=tls_files,
     )
     log = EventLog(args.log, clue.drone_id)
     observers = DroneObservers.open(me, vehicle, log, manifest.origin, args.gcs)
