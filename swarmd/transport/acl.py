@@ -41,7 +41,6 @@ from swarmd.transport import keys, tls
 GRANTS: dict[str, frozenset[str]] = {
     "message": frozenset({"drone"}),  # its own id only
     "raw_message": frozenset({"drone"}),  # its own id only
-    "phase_prefix": frozenset({"drone"}),
     "all_messages": frozenset(),  # a subscription pattern: nobody puts on it
     "alive": frozenset({"drone"}),  # its own token only
     "all_alive": frozenset(),
@@ -51,8 +50,8 @@ GRANTS: dict[str, frozenset[str]] = {
     "control": frozenset({"launcher"}),
     "adversary": frozenset(),  # see the module docstring
 }
-# Helpers of keys.py that build no key.
-NOT_KEYS = frozenset({"phase_segment", "step_and_phase", "drone_of_alive_key"})
+# Helpers of keys.py that build no key (phase_prefix: the start of `message` keys).
+NOT_KEYS = frozenset({"phase_prefix", "phase_segment", "step_and_phase", "drone_of_alive_key"})
 
 _RECEIVE = ["put", "liveliness_token", "declare_subscriber", "declare_liveliness_subscriber"]
 _LISTEN = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
