@@ -11,12 +11,13 @@ from pathlib import Path
 from rich.console import Console
 
 from adversary.behaviours import BEHAVIOURS
+from launcher.mission_dir import check_writable, load_mission_dir
 from launcher.results import plot
 from launcher.results.report import print_table, sim_summary
+from launcher.results.save import save_results
 from launcher.simulation.simulator import SimConfig, simulate
-from swarmd.config import write_json_atomic
 from swarmd.errors import ConfigError
-from swarmd.mission import Clue, Manifest, Truth, load_clue, load_manifest, load_truth
+from swarmd.mission import Clue, Manifest, Truth
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,31 +36,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     manifest, clues, truth = load_mission(args.mission)
     config = sim_config(args, manifest)
+    check_writable(args.mission / "results", "results directory")
     started = time.perf_counter()
     outcome = simulate(manifest, clues, truth, config)
     summary = sim_summary(outcome, config, time.perf_counter() - started)
-    write_json_atomic(args.mission / "results" / "summary.json", summary)
-    picture = plot.render(plot.from_sim(outcome), args.mission / "results" / "mission.png")
+    drawing = plot.from_sim(outcome)
+    results = args.mission / "results"
+    picture = save_results(
+        results, summary, lambda path: plot.render(drawing, path), command="swarm sim"
+    )
     if args.json:
         json.dump(summary, sys.stdout, indent=1)
         print()
     else:
         print_table(summary, Console())
         print(f"summary: {args.mission / 'results' / 'summary.json'}")
-        print(f"plot: {picture}")
+        print(f"plot: {picture or '(none)'}")
     return 0 if summary["success"] else 1
 
 
 def load_mission(directory: Path) -> tuple[Manifest, list[Clue], Truth]:
-    if not (directory / "manifest.json").is_file():
-        raise ConfigError(
-            f"{directory}: no manifest.json (run `swarm plan --out {directory}` first)"
-        )
-    manifest = load_manifest(directory / "manifest.json")
-    clues = [
-        load_clue(directory / "clues" / f"drone-{i}.json", manifest) for i in range(manifest.drones)
-    ]
-    return manifest, clues, load_truth(directory / "truth.json", manifest)
+    """The mission, every clue checked (`launcher.mission_dir`)."""
+    mission = load_mission_dir(directory)
+    return mission.manifest, list(mission.clues), mission.truth
 
 
 def sim_config(args: argparse.Namespace, manifest: Manifest) -> SimConfig:

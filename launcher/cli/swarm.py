@@ -59,5 +59,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         code: int = args.handler(args)
     except SwarmError as err:
         print(f"swarm {args.command}: error: {err}", file=sys.stderr)
-        return EXIT_USAGE
+        code_of_error: int = getattr(err, "exit_code", EXIT_USAGE)  # bad input, unless it says
+        return code_of_error
     return code
