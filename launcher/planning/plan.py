@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from launcher.planning.certificate import certify_step, max_fault_budget
-from swarmd.config import to_mapping, write_json_atomic
+from swarmd.codec_fields import MAX_DRONES
 from swarmd.core.geometry import FloatArray
 from swarmd.crypto import Signer
 from swarmd.errors import PlanningError
@@ -114,17 +114,11 @@ def plan_mission(request: PlanRequest) -> PlannedMission:
 
 
 def write_mission(out_dir: Path, planned: PlannedMission) -> None:
-    """Write manifest, clues (mode 0600), truth and the authority key, each atomically."""
-    secret = 0o600
-    for clue in planned.clues:
-        write_json_atomic(
-            out_dir / "clues" / f"drone-{clue.drone_id}.json", to_mapping(clue), mode=secret
-        )
-    write_json_atomic(out_dir / "truth.json", to_mapping(planned.truth))
-    authority = {"format": "geoswarm.authority/1", "private_key": planned.authority.private_hex}
-    write_json_atomic(out_dir / "authority.json", authority, mode=secret)
-    # The manifest goes last: its presence marks a complete mission directory.
-    write_json_atomic(out_dir / "manifest.json", to_mapping(planned.manifest))
+    """Write manifest, clues (mode 0600), truth and the authority key: all of it or,
+    if a write fails, nothing (`launcher.planning.output`)."""
+    from launcher.planning import output  # it imports this module
+
+    output.write_mission(out_dir, planned)
 
 
 def _certified_steps(
@@ -318,8 +312,8 @@ def _check_request(request: PlanRequest) -> None:
     problems = []
     if request.dim not in (2, 3):
         problems.append(f"--dim must be 2 or 3, got {request.dim}")
-    if request.drones < request.dim + 1:
-        problems.append(f"--drones must be at least d + 1 = {request.dim + 1}")
+    if not request.dim + 1 <= request.drones <= MAX_DRONES:  # not one array sized first
+        problems.append(f"--drones must be in [d + 1, {MAX_DRONES}] (the roster's format cap)")
     if request.path_enu_m is None and request.waypoints < 1:
         problems.append("--waypoints must be at least 1")
     if request.path_enu_m is not None and any(len(p) != request.dim for p in request.path_enu_m):
