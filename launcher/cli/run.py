@@ -12,6 +12,9 @@ as gone) it compares their decisions with `truth.json`. It writes, under DIR/res
   logs/            drone-<i>.jsonl (event logs), drone-<i>.out and router.out (stdout/stderr)
   mission.png      the plot (`launcher.results.plot`)
 
+`--outsiders FILE` starts keyless attackers after the drones (`swarm-adversary
+outsider`, one per entry of the file; adversary/outsider_schedule.py), and
+summary.json reports what each did (`outsiders`).
 `--faults FILE` applies a fault schedule (kill, freeze, restart here; see
 launcher.runner.faults) and summary.json records each fault as applied and undone.
 `--containers` flies the same mission in containers (launcher.cli.run_containers).
@@ -42,6 +45,7 @@ from rich.console import Console
 
 from adversary.behaviours import BEHAVIOURS
 from adversary.emitter import load_emitters
+from adversary.outsider_schedule import load_outsiders
 from launcher.cli import run_vehicle
 from launcher.results import plot
 from launcher.results.logs import DroneLog, LogTail
@@ -49,6 +53,7 @@ from launcher.results.report import print_table, summarize, track_summary
 from launcher.runner.fault_actions import LocalFaults
 from launcher.runner.faults import Scheduler, load_schedule, swarm_progress
 from launcher.runner.local import Child, Interrupted, Supervisor, Swarm, SwarmSpec
+from launcher.runner.outsiders import outsider_reports
 from launcher.runner.sitl import start_sitls
 from launcher.runner.vehicles import VehicleSetup
 from launcher.runner.view import ProgressView
@@ -89,6 +94,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--emitters", type=Path, help="JSON/TOML file of GNSS jammers and spoofers to start"
+    )
+    parser.add_argument(
+        "--outsiders", type=Path, help="JSON/TOML schedule of keyless attackers to start"
     )
     parser.add_argument("--json", action="store_true", help="print summary.json instead of a table")
     parser.add_argument("--containers", action="store_true", help="one container per drone")
@@ -153,6 +161,10 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
     if args.emitters is not None and not args.emitters.is_file():
         raise ConfigError(f"--emitters {args.emitters}: no such file")
     emitters = () if args.emitters is None else load_emitters(args.emitters, manifest)
+    outsiders_file = getattr(args, "outsiders", None)  # `swarm deploy compose` has none
+    if outsiders_file is not None and not outsiders_file.is_file():
+        raise ConfigError(f"--outsiders {outsiders_file}: no such file")
+    outsiders = () if outsiders_file is None else load_outsiders(outsiders_file)
     picked = np.random.default_rng(args.seed).choice(n, size=args.zombies, replace=False)
     return SwarmSpec(
         manifest_path=args.mission / "manifest.json",
@@ -168,6 +180,7 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         seed=args.seed,
         zenoh_config=args.zenoh_config.resolve() if args.zenoh_config else None,
         emitters=emitters,
+        outsiders=outsiders,
         test_drop_fraction=test_drop,
     )
 
@@ -289,6 +302,7 @@ def run_summary(manifest: Manifest, truth: Truth, watch: Watch, wall_s: float) -
         "mission_time_s": max((t.log.mission_time_s for t in watch.tails.values()), default=0.0),
         "router_restarts": watch.router_restarts,
         "faults": [] if watch.faults is None else watch.faults.report(),
+        "outsiders": outsider_reports(watch.spec.log_dir, watch.spec.outsiders),
         "tracks": track_summary(
             {d: t.log.track for d, t in watch.tails.items()},
             {d: t.log.vehicle_state for d, t in watch.tails.items()},

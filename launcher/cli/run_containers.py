@@ -102,6 +102,8 @@ def _check_supported(args: argparse.Namespace, spec: SwarmSpec) -> None:
         raise ConfigError("--containers flies the kinematic vehicle, with no --gcs, only")
     if getattr(spec, "test_drop_fraction", 0.0):
         raise ConfigError("--containers takes no --test-drop-fraction (use a netem fault)")
+    if spec.outsiders:
+        raise ConfigError("--containers takes no --outsiders yet (run them by hand)")
     compose_tool()  # DeployError now, not mid-run, if there is no compose tool
 
 

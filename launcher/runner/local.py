@@ -36,6 +36,8 @@ from types import TracebackType
 from typing import TYPE_CHECKING
 
 from adversary.emitter import emitter_flags
+from adversary.outsider_schedule import Attack
+from launcher.runner.outsiders import outsider_argv
 from swarmd.core.messages import DroneId
 from swarmd.errors import TransportError
 from swarmd.vehicle import rf
@@ -224,6 +226,7 @@ class SwarmSpec:
     drone_nice: int = DRONE_NICE
     zenoh_config: Path | None = None
     emitters: tuple[rf.Emitter, ...] = ()  # GNSS jammers and spoofers, one process each
+    outsiders: tuple[Attack, ...] = ()  # keyless attackers (launcher.runner.outsiders)
     vehicle: VehicleSetup | None = None  # an autopilot per drone, telemetry out (or neither)
     test_drop_fraction: float = 0.0  # a test aid: each drone's intake loses this share
     python: str = sys.executable
@@ -251,6 +254,8 @@ class Swarm:
             self.drones[DroneId(i)] = self._start_drone(DroneId(i))
         for emitter in self.spec.emitters:
             self._start_emitter(emitter)
+        for attack in self.spec.outsiders:
+            self._start_outsider(attack)
 
     def tend(self) -> Child | None:
         """Restart the router if it died; returns the new router child, if any."""
@@ -317,6 +322,20 @@ class Swarm:
             argv += ["--zenoh-config", str(s.zenoh_config)]
         name = f"emitter-{emitter.emitter_id}"
         return self.supervisor.spawn(name, "emitter", argv, s.log_dir / f"{name}.out")
+
+    def _start_outsider(self, attack: Attack) -> Child:
+        s = self.spec
+        tls_dir: Path | None = getattr(s, "tls_dir", None)  # `swarm run --tls`
+        argv = outsider_argv(
+            s.python,
+            attack,
+            manifest=s.manifest_path,
+            log_dir=s.log_dir,
+            transport=self._transport_flags(None),
+            tls_ca=None if tls_dir is None else tls_dir / "ca.pem",
+        )
+        name = f"outsider-{attack.label}"
+        return self.supervisor.spawn(name, "outsider", argv, s.log_dir / f"{name}.out")
 
     def _transport_flags(self, drone: DroneId | None) -> list[str]:
         """How a drone (or, for None, an emitter, which listens nowhere) joins the run."""

@@ -1,0 +1,55 @@
+"""The outsiders of a `swarm run --outsiders FILE`: how each is started, what it did.
+
+Each `adversary.outsider_schedule.Attack` is one `swarm-adversary outsider` child,
+started after the drones with the run's transport flags and nothing else: it holds
+no clue, no key and no certificate, so it is not given the run's `--zenoh-config`
+either (that file may hold credentials). Under TLS it is told the CA certificate,
+which is public, and presents none. It writes its stats to `logs/outsider-<name>.json`
+when the launcher stops it (SIGTERM), and a sniffer its records to
+`logs/outsider-<name>.jsonl`; `outsider_reports` reads the stats back for summary.json.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from adversary.outsider_schedule import Attack, attack_flags, with_defaults
+from swarmd.config import to_mapping
+
+
+def stats_path(log_dir: Path, attack: Attack) -> Path:
+    return log_dir / f"outsider-{attack.label}.json"
+
+
+def outsider_argv(
+    python: str,
+    attack: Attack,
+    *,
+    manifest: Path,
+    log_dir: Path,
+    transport: list[str],
+    tls_ca: Path | None = None,
+) -> list[str]:
+    """The command line of one outsider child."""
+    argv = [python, "-m", "adversary.cli", "outsider", *attack_flags(attack)]
+    argv += ["--manifest", str(manifest), "--stats", str(stats_path(log_dir, attack))]
+    if attack.mode == "sniff":
+        argv += ["--out", str(log_dir / f"outsider-{attack.label}.jsonl")]
+    if tls_ca is not None:
+        argv += ["--tls-ca", str(tls_ca)]
+    return [*argv, "--no-multicast", *transport]
+
+
+def outsider_reports(log_dir: Path, attacks: tuple[Attack, ...]) -> list[dict[str, Any]]:
+    """Each outsider as planned and, if it wrote them, its stats (else `stats: null`:
+    it never ran to its end, which is worth seeing)."""
+    reports = []
+    for attack in attacks:
+        try:
+            stats = json.loads(stats_path(log_dir, attack).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            stats = None
+        reports.append({"planned": to_mapping(with_defaults(attack)), "stats": stats})
+    return reports
