@@ -129,7 +129,7 @@ def issue(
         write_bytes_atomic(ca_cert_path, _pem(ca_cert), mode=PUBLIC_MODE)
     else:
         ca_key, ca_cert = _load_ca(ca_key_path, ca_cert_path)
-        tls.check(tls.TLSFiles(ca_cert_path, None, None), mission_id=mission_id, now=now)
+        tls.check(tls.TLSFiles(ca_cert_path, None, None), mission_id=mission_id)  # in date today
     created = []
     for name in names:
         cert_path, key_path = tls.cert_path(tls_dir, name), tls.key_path(tls_dir, name)
