@@ -158,10 +158,10 @@ def measure(n: int, waypoints: int, rounds: int, work: Path) -> dict[str, Any]:
 # ---- the swarm ---------------------------------------------------------------------------------
 
 
-def fly(mission: Path, scale: float) -> dict[str, Any]:
-    """`swarm run` as a subprocess, with an RSS sampler."""
+def fly(mission: Path, scale: float, flags: Sequence[str] = ()) -> dict[str, Any]:
+    """`swarm run` (with `flags`, e.g. --tls) as a subprocess, with an RSS sampler."""
     argv = [sys.executable, "-m", "launcher.cli", "run", str(mission), "--json"]
-    argv += ["--time-scale", str(scale)]
+    argv += ["--time-scale", str(scale), *flags]
     # A file, not a pipe: the summary outgrows a pipe's buffer long before we read it.
     summary_out = mission.parent / f"{mission.name}.summary.json"
     with summary_out.open("wb") as out:
