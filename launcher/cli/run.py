@@ -14,7 +14,7 @@ as gone) it compares their decisions with `truth.json`. It writes, under DIR/res
 
 `--outsiders FILE` starts keyless attackers after the drones (`swarm-adversary
 outsider`, one per entry of the file; adversary/outsider_schedule.py), and
-summary.json reports what each did (`outsiders`).
+summary.json reports what each did (`outsider_attacks`).
 `--faults FILE` applies a fault schedule (kill, freeze, restart here; see
 launcher.runner.faults) and summary.json records each fault as applied and undone.
 `--containers` flies the same mission in containers (launcher.cli.run_containers).
@@ -302,7 +302,7 @@ def run_summary(manifest: Manifest, truth: Truth, watch: Watch, wall_s: float) -
         "mission_time_s": max((t.log.mission_time_s for t in watch.tails.values()), default=0.0),
         "router_restarts": watch.router_restarts,
         "faults": [] if watch.faults is None else watch.faults.report(),
-        "outsiders": outsider_reports(watch.spec.log_dir, watch.spec.outsiders),
+        "outsider_attacks": outsider_reports(watch.spec.log_dir, watch.spec.outsiders),
         "tracks": track_summary(
             {d: t.log.track for d, t in watch.tails.items()},
             {d: t.log.vehicle_state for d, t in watch.tails.items()},
