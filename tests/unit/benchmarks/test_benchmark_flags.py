@@ -26,6 +26,8 @@ NOT_EMPTY = str(Path(__file__).parent)  # --keep must not mix with an earlier ru
         ("swarm", ["--keep", NOT_EMPTY], "is not empty"),
         ("containers", ["--sizes", "10,x"], "comma-separated integers"),
         ("containers", ["--sizes", "3"], "at least 4"),
+        ("tls", ["--sizes", "10,x"], "comma-separated integers"),
+        ("tls", ["--repeats", "0"], "--repeats at least 1"),
     ],
 )
 def test_a_bad_flag_is_refused_with_exit_2(
