@@ -129,7 +129,7 @@ def issue(
         write_bytes_atomic(ca_cert_path, _pem(ca_cert), mode=PUBLIC_MODE)
     else:
         ca_key, ca_cert = _load_ca(ca_key_path, ca_cert_path)
-        tls.check(tls.TLSFiles(ca_cert_path, None, None), mission_id=mission_id)  # in date today
+        _check_ca(tls_dir, mission_id)
     created = []
     for name in names:
         cert_path, key_path = tls.cert_path(tls_dir, name), tls.key_path(tls_dir, name)
@@ -235,6 +235,14 @@ def _sans(hosts: Sequence[str]) -> list[x509.GeneralName]:
         except ValueError:
             names.append(x509.DNSName(host))
     return names
+
+
+def _check_ca(tls_dir: Path, mission_id: str) -> None:
+    """The CA in `tls_dir` is this mission's and in date today; ConfigError otherwise."""
+    try:
+        tls.check(tls.TLSFiles(tls_dir / tls.CA_CERT, None, None), mission_id=mission_id)
+    except ConfigError as err:
+        raise ConfigError(f"{err} (remove {tls_dir} to issue this mission's PKI)") from None
 
 
 def _load_ca(

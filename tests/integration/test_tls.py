@@ -177,6 +177,8 @@ def test_a_drone_cannot_put_under_another_drones_key(
         liar.session.put(keys.message(m, 5, phase, DroneId(2)), b"forged-" + phase.name.encode())
     liar.session.put(keys.raw_message(m, 5, DroneId(2)), b"forged-raw")
     liar.session.put(keys.telemetry(m, DroneId(2)), b"forged-telemetry")
+    for wild in ("s/5/commit/*", "s/5/*/*", "s/**", "telemetry/*", "**"):
+        liar.session.put(f"geoswarm/{m}/{wild}", b"forged-" + wild.encode())
     liar.session.put(keys.message(m, 5, MessageKind.REVEAL, DroneId(1)), b"own")
     wait_until(lambda: listener.received(b"own"), ARRIVE_S, "drone 1's own put")
     assert not [p for _, p in listener.got if p.startswith(b"forged")]

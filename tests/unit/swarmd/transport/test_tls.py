@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import datetime
 import json
+import shutil
 from pathlib import Path
 
 import pytest
 from cryptography import x509
 
+from adversary import cli as adversary_cli
+from launcher import cli as launcher_cli
 from launcher.deploy import pki
+from swarmd import cli as swarmd_cli
 from swarmd.errors import ConfigError
 from swarmd.transport import tls
 from swarmd.transport.zenoh_bus import tls_client_config, zenoh_config
@@ -160,3 +164,47 @@ def test_an_outsider_config_without_a_certificate(tls_dir: Path) -> None:
     assert json.loads(unchecked.get_json("transport/link/tls"))["connect_private_key"].endswith(
         "absent.key"
     )
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("planned") / "m"
+    argv = ["plan", "--out", str(folder), "--drones", "4", "--dim", "2", "--waypoints", "1"]
+    assert launcher_cli.main([*argv, "--tls"]) == 0
+    return folder
+
+
+def _drone_argv(mission: Path, drone: int, tls_dir: Path) -> list[str]:
+    clue = mission / "clues" / f"drone-{drone}.json"
+    return [
+        "--manifest",
+        str(mission / "manifest.json"),
+        "--clue",
+        str(clue),
+        "--tls",
+        str(tls_dir),
+    ]
+
+
+def test_swarmd_refuses_an_exposed_key_with_one_line_before_it_starts(
+    planned: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    copy = tmp_path / "tls"
+    shutil.copytree(planned / "tls", copy)
+    (copy / "drone-1.key").chmod(0o644)
+    assert swarmd_cli.main(_drone_argv(planned, 1, copy)) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "drone-1.key: private key is readable by others" in err[0]
+
+
+def test_swarmd_and_the_emitter_refuse_a_missing_or_foreign_identity(
+    planned: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    other = tmp_path / "other"
+    pki.issue(other, "ffffffffffffffff", pki.identities(4))
+    assert swarmd_cli.main(_drone_argv(planned, 2, other)) == 2
+    assert "not of mission" in capsys.readouterr().err
+    emitter = ["emitter", "--manifest", str(planned / "manifest.json"), "--kind", "jam"]
+    emitter += ["--id", "jam-7", "--pos=0,0", "--range", "10", "--tls", str(planned / "tls")]
+    assert adversary_cli.main(emitter) == 2
+    assert "emitter-jam-7.key: cannot read the private key" in capsys.readouterr().err
