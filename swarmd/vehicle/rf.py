@@ -79,7 +79,8 @@ def decode(raw: bytes) -> Emitter:
         body = msgpack.unpackb(raw, raw=False, strict_map_key=True, max_ext_len=0)
     except Exception:
         raise RFFormatError("malformed") from None  # msgpack raises many types on bad input
-    if not isinstance(body, dict) or tuple(sorted(body)) != tuple(sorted(_KEYS)):
+    # A set, not sorted(): keys of two types (str and bytes) do not sort (found by fuzz/).
+    if not isinstance(body, dict) or set(body) != set(_KEYS):
         raise RFFormatError("bad_keys")
     if body["v"] != RF_VERSION or type(body["v"]) is not int:
         raise RFFormatError("bad_version")
