@@ -264,3 +264,19 @@ def _delivered(sender: Client, listener: Client, key: str) -> bool:
     if not listener.received(probe):
         sender.session.put(key, probe)
     return listener.received(probe)
+
+
+def test_a_drones_certificate_cannot_pose_as_the_router(mission: Path) -> None:
+    # A zombie holding drone 0's certificate listens as a router: drone 1 refuses it
+    # (the router's certificate alone may serve TLS, and names the router's host).
+    folder = mission / "tls"
+    fake = tls.TLSFiles(folder / "ca.pem", folder / "drone-0.pem", folder / "drone-0.key")
+    port = free_port()
+    listen = [f"tcp/127.0.0.1:{port}"]
+    router = zenoh.open(zenoh_config("router", listen=listen, multicast=False, tls_files=fake))
+    try:
+        victim = tls.identity(folder, "drone-1")
+        dial = [f"tls/127.0.0.1:{port}"]
+        assert open_fails(tls_client_config(victim.ca, victim.cert, victim.key, dial))
+    finally:
+        router.close()  # type: ignore[no-untyped-call]
