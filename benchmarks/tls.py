@@ -22,7 +22,7 @@ import json
 import os
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -110,11 +110,12 @@ def _compare(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for n in sorted({r["n"] for r in runs}):
         row: dict[str, Any] = {"n": n}
-        for name, pick in (
-            ("consensus_p50_ms", lambda r: r["consensus_ms"]["p50"]),
-            ("consensus_p95_ms", lambda r: r["consensus_ms"]["p95"]),
-            ("startup_s", lambda r: r["startup_s"]),
-        ):
+        picks: list[tuple[str, Callable[[dict[str, Any]], float]]] = [
+            ("consensus_p50_ms", lambda r: float(r["consensus_ms"]["p50"] or 0.0)),
+            ("consensus_p95_ms", lambda r: float(r["consensus_ms"]["p95"] or 0.0)),
+            ("startup_s", lambda r: float(r["startup_s"])),
+        ]
+        for name, pick in picks:
             for mode in MODES:
                 values = sorted(pick(r) for r in runs if r["n"] == n and r["mode"] == mode)
                 row[f"{mode}_{name}"] = values[len(values) // 2] if values else None

@@ -200,7 +200,7 @@ def test_a_drone_cannot_declare_another_drones_token(
     wait_until(lambda: keys.alive(m, DroneId(1)) in seen, ARRIVE_S, "drone 1's own token")
     assert keys.alive(m, DroneId(3)) not in seen
     for declared in (own, forged, watcher):
-        declared.undeclare()  # type: ignore[attr-defined]
+        declared.undeclare()  # type: ignore[no-untyped-call]
 
 
 def test_an_emitter_puts_on_its_own_rf_key_alone(mission: Path, clients: dict[str, Client]) -> None:
