@@ -37,6 +37,7 @@ from types import FrameType
 
 import swarmd.without_openssl  # noqa: F401 - before anything imports hashlib
 from swarmd.core.messages import DroneId
+from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig
 from swarmd.errors import ConfigError, SwarmError
 from swarmd.eventlog import EventLog
@@ -44,6 +45,7 @@ from swarmd.hooks import OutgoingHook
 from swarmd.intake import DeliberateLoss
 from swarmd.mission import Clue, Manifest, load_clue, load_manifest
 from swarmd.observers import DroneObservers, check_gcs_url
+from swarmd.screen import Screen
 from swarmd.transport import keys, tls
 from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, ZenohBus, zenoh_config
 from swarmd.vehicle import kinematic as _kinematic  # noqa: F401 - registers 'kinematic'
@@ -183,7 +185,12 @@ def run_drone(
         subscriptions = [keys.all_messages(manifest.mission_id)]
         subscriptions += [keys.all_gnss_emitters(manifest.mission_id), *extra_subscriptions]
         bus = ZenohBus.open(
-            config, manifest.mission_id, me, subscriptions, open_timeout_s=args.start_wait
+            config,
+            manifest.mission_id,
+            me,
+            subscriptions,
+            open_timeout_s=args.start_wait,
+            screen=drone_screen(manifest, clue),
         )
         # Only now (for a kinematic drone): a signal while the session is still opening
         # just ends the process, which has nothing to close yet (and should not sit out
@@ -215,6 +222,13 @@ def run_drone(
         observers.on_telemetry(None)  # the end: the on-finish state, the last position
         observers.close()
         log.close()
+
+
+def drone_screen(manifest: Manifest, clue: Clue) -> Screen:
+    """The screen every sample passes on the bus's reader threads (`swarmd.screen`)."""
+    me, mission = clue.drone_id, manifest.mission_id
+    macs = PairwiseMacs(Signer.from_hex(clue.private_key), manifest.drone_keys, me, mission)
+    return Screen(mission, macs)
 
 
 def deliberate_loss(args: argparse.Namespace) -> DeliberateLoss | None:

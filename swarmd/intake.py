@@ -29,7 +29,13 @@ For one drain, in order:
 One buffer holds everything that came early: samples drained before the mission
 starts, Decides of the step just left, and messages for a later step or attempt. It
 is bounded per sender (by the key's claim before decoding, by the authenticated
-sender after), so no sender, lying or not, can crowd out another.
+sender after), so no sender, lying or not, can crowd out another. Samples whose key
+names no roster member share one bucket per kind (RF, other keys, the rest), so no
+choice of key opens a new one: the buffer holds at most (roster + 3) × HELD_PER_SENDER.
+
+Outsiders are counted apart (`outsiders`, docs/security.md §4): a frame refused before
+its sender was authenticated, and a replay (`swarmd.replays`: an envelope taken in
+already, again beyond what an honest sender resends), which is dropped before decoding.
 
 An adversary's hook sees every frame, so a hooked shell sets nothing aside and
 defers nothing; it still holds early messages, since its honest core needs them.
@@ -54,8 +60,9 @@ from swarmd.core.messages import Evidence, Message, MessageKind
 from swarmd.core.node import Node, Phase
 from swarmd.core.placement import Placement, placement
 from swarmd.core.reasons import Reason
-from swarmd.crypto import PairwiseMacs
+from swarmd.crypto import MAC_BYTES, PairwiseMacs
 from swarmd.errors import ConfigError, PeerMisbehaved
+from swarmd.replays import Copies
 from swarmd.transport import keys
 
 HELD_PER_SENDER = 16  # early messages held per sender (an honest one has a handful)
@@ -117,9 +124,11 @@ class Intake:
     macs: PairwiseMacs
     hooked: bool = False
     test_drop: DeliberateLoss | None = None  # a test aid: lose frames on purpose
+    copies: Copies | None = None  # replay detection (`swarmd.replays`); None: none
     stale_dropped: int = 0  # frames dropped by key (step 2), before the core
     test_dropped: int = 0  # frames lost on purpose (`DeliberateLoss`)
     overflow: Counter[str] = field(default_factory=Counter)  # early arrivals refused, by source
+    outsiders: Counter[Reason] = field(default_factory=Counter)  # unauthenticated, replays
     _held: list[_Held] = field(default_factory=list)
     _per_source: Counter[str] = field(default_factory=Counter)
     _checked: tuple[int, int, bool] | None = None  # the core's state at the last release
@@ -127,13 +136,14 @@ class Intake:
     def __post_init__(self) -> None:
         self._prefix_msg = keys.all_messages(self.mission).removesuffix("**")
         self._prefix_rf = keys.all_gnss_emitters(self.mission).removesuffix("*")
+        self._copies_step = -1  # the step `copies` was last pruned at
 
     # ---- before the start ------------------------------------------------------------------
 
     def hold_until_start(self, samples: list[Sample]) -> None:
         """Keep what arrives before the mission starts (bounded like any early arrival)."""
         for key, payload in samples:
-            self._hold(_Held(key.rsplit("/", 1)[-1], sample=(key, payload)))
+            self._hold(_Held(self._source_of(key), sample=(key, payload)))
 
     def take_started(self) -> list[Sample]:
         """The samples held until the start, oldest first (the buffer keeps the rest)."""
@@ -173,14 +183,19 @@ class Intake:
         hook's) sees every frame and its decoded message (None: rejected)."""
         events: list[ev.Event] = []
         for frame in frames:
-            if self._set_aside(frame, node, now, events, hold_left=hold_left):
+            if self._replayed(frame, node) or self._set_aside(
+                frame, node, now, events, hold_left=hold_left
+            ):
                 continue
             key, payload, _ = frame
             try:
                 message, envelope = self.decoder.decode_frame(payload, self.macs)
             except PeerMisbehaved as err:
                 message, envelope = None, b""
-                events.append(ev.Rejected(now, err.reason))
+                if err.sender is None:  # anyone's: nothing authenticated it
+                    self.outsiders[err.reason] += 1
+                else:
+                    events.append(ev.Rejected(now, err.reason))
             if observe is not None:
                 observe(key, payload, message, now)
             if message is not None:
@@ -240,15 +255,44 @@ class Intake:
         if step == node.step - 1 and phase == _DECIDE:
             if not hold_left or node.phase is not Phase.FLY:
                 return False
-            if not self._hold(_Held(key.rsplit("/", 1)[-1], sample=(key, payload))):
+            if not self._hold(_Held(self._source_of(key), sample=(key, payload))):
                 events.append(ev.Rejected(now, Reason.BUFFER_FULL))
             return True
         self.stale_dropped += 1
         return True
 
+    def _replayed(self, frame: Frame, node: Node) -> bool:
+        """Whether a frame is a replay (`swarmd.replays`), dropped and counted here."""
+        _, payload, slot = frame
+        if self.copies is None or self.hooked or slot is None:
+            return False
+        if node.step != self._copies_step:
+            self._copies_step = node.step
+            self.copies.forget_before(node.step)
+        tags = MAC_BYTES * self.decoder.roster
+        if len(payload) <= tags or not self.copies.is_replay(payload[:-tags], slot[1], node.step):
+            return False
+        self.outsiders[Reason.REPLAY] += 1
+        return True
+
+    def _source_of(self, key: str) -> str:
+        """The held buffer's source for a raw sample: the sender its key claims if that
+        is a roster member, else one shared bucket per kind of key."""
+        if key.startswith(self._prefix_rf):
+            return "rf"
+        if not key.startswith(self._prefix_msg):
+            return "other"
+        tail = key.rsplit("/", 1)[-1]
+        known = tail.isdecimal() and tail.isascii() and len(tail) < 6
+        known = known and int(tail) < self.decoder.roster
+        return str(int(tail)) if known else "?"
+
     def _place(self, received: ev.Received, node: Node, events: list[ev.Event]) -> None:
         """Step 4's unwrapping and step 5."""
         message = received.message
+        if self.copies is not None:
+            h = message.header
+            self.copies.note(received.envelope, h.step, int(h.sender))
         where = placement(message, node.step, node.attempt, node.left_decision is not None)
         if where is Placement.LATER and message.header.sender != node.me:
             source = str(int(message.header.sender))

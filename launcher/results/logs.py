@@ -56,6 +56,7 @@ class DroneLog:
     exit_code: int | None = None
     exit_reason: str | None = None
     rejections: Counter[str] = field(default_factory=Counter)
+    outsiders: Counter[str] = field(default_factory=Counter)  # unauthenticated, replays
     queue_overflow: int = 0
     vehicle_state: str | None = None  # the autopilot's latest state (None: not an autopilot)
     vehicle_reason: str = ""
@@ -118,6 +119,7 @@ class DroneLog:
             self.aborted,
             self.finished,
             lost=lost,
+            outsiders=dict(self.outsiders),
         )
 
 
@@ -173,6 +175,7 @@ def _on_membership(log: DroneLog, r: el.Membership) -> None:
 def _on_exit(log: DroneLog, r: el.Exit) -> None:
     log.exit_code, log.exit_reason = r.code, r.reason
     log.rejections = Counter(r.rejections)
+    log.outsiders = Counter(r.outsiders)
     log.queue_overflow = r.queue_overflow
 
 

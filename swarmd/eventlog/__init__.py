@@ -21,7 +21,8 @@ fields under the names its dataclass (`swarmd.eventlog.records`) gives them:
   finished           waypoint_enu_m
   vehicle            state, reason   (an autopilot's state: waiting_ekf, flying, pilot...)
   position           pos_enu_m   (a point of the flown track; `swarmd.track` says when)
-  exit               code, reason, rejections {reason: count}, queue_overflow
+  exit               code, reason, rejections {reason: count}, queue_overflow,
+                     outsiders {reason: count}   (unauthenticated input and replays)
 
 Versions. `EventLog` writes a `header` line carrying `SCHEMA_VERSION` each time it
 opens a file. The reader reads only that version: a record before any header, or a

@@ -4,13 +4,14 @@ every line carries."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import ClassVar, TypeVar
 
 from swarmd.core.messages import DroneId
 
-SCHEMA_VERSION = 2  # read only by a reader of the same version: bump on any change
+SCHEMA_VERSION = 3  # read only by a reader of the same version: bump on any change
 Vector = tuple[float, ...]
 Ids = tuple[DroneId, ...]
 Reports = tuple[tuple[DroneId, Vector], ...]  # what a solve was given: (sender, position)
@@ -175,13 +176,16 @@ class Position(Record):
 
 @dataclass(frozen=True)
 class Exit(Record):
-    """The process's exit code and why; refused input counted by reason."""
+    """The process's exit code and why; refused input counted by reason: `rejections`
+    what authenticated insiders sent (and the protocol's own drops), `outsiders` what
+    was refused before its sender was authenticated, and replays (docs/security.md §4)."""
 
     kind = "exit"
     code: int
     reason: str
     rejections: Counts
     queue_overflow: int
+    outsiders: Counts = dataclasses.field(default_factory=dict)
 
 
 RECORD_TYPES: tuple[type[Record], ...] = (

@@ -2,10 +2,14 @@
 
 Theory of operation
 -------------------
-Zenoh runs its callbacks on its own threads. Ours only append `(key, payload)` to a
-bounded deque and set an event, so nothing ever blocks the link; the daemon's single
-loop `wait`s on the event and `drain`s. When the deque is full the oldest sample is
-dropped and counted (`overflow`, reported in the daemon's exit log).
+Samples never run Python on Zenoh's threads: each subscriber has a bounded ring
+channel (RING_SAMPLES, drop-oldest, in Rust), and a reader thread per subscriber
+(`swarmd.transport.receiver`) screens each sample by key, size and MAC tag
+(`swarmd.screen`) and queues what passes in a bounded FIFO per sender
+(`swarmd.transport.inbox`); the daemon's single loop `wait`s and `drain`s. With the
+GIL off Zenoh's one runtime thread, a flood no longer starves the link's keep-alives
+(docs/security.md §4). A drone's link also refuses any message over RX_LIMIT_BYTES.
+Only liveliness events, which are few, still come by callback.
 
 Membership is Zenoh liveliness: each drone declares `keys.alive(mission, me)` and
 subscribes to `keys.all_alive(mission)` with history, so tokens present before we
@@ -32,22 +36,28 @@ import json
 import os
 import threading
 import time
-from collections import deque
+from collections import Counter
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import zenoh
 
+from swarmd.codec_fields import MAX_DRONES
 from swarmd.core.messages import DroneId
+from swarmd.core.reasons import Reason
 from swarmd.errors import ConfigError, TransportError
+from swarmd.screen import Screen
 from swarmd.transport import keys, tls
+from swarmd.transport.receiver import Receiver
 
 DEFAULT_LEASE_S = 1.0
 DEFAULT_QUEUE_LIMIT = 65_536
 DEFAULT_REJOIN_GRACE_S = 3.0
 OPEN_RETRY_S = 0.2
 REMOVAL_CONFIRM_S = 0.2  # wall: a token must stay gone this long to count as a departure
+CLOSE_JOIN_S = 1.0  # wall: how long `close` waits for the reader threads to end
+REMOTE = zenoh.Locality.REMOTE
 MODES = ("client", "peer", "router")
 # Reconnect to a restarted router quickly (zenoh's default starts at 1 s, up to 4 s).
 RECONNECT_RETRY = "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}"
@@ -61,11 +71,19 @@ WAIT_BEFORE_DROP_US = 50_000
 # link, and every hand-off between them is a context switch per burst. With a hundred
 # processes on two cores those cost more than the parallelism gains: one thread for all
 # of them cut the N = 100 reveal window by about a third (docs/figures.md, "One Zenoh
-# thread per process"). A ZENOH_RUNTIME already in the environment wins.
+# thread per process"). A ZENOH_RUNTIME already in the environment wins. A router keeps
+# zenoh's own pools (DEFAULT_RUNTIME): it has a link per process, and with one thread
+# a link gone dark or a flood on one stalls routing for every drone.
 RUNTIME_ENV = "ZENOH_RUNTIME"
 ONE_THREAD_RUNTIME = (
     "(rx: (handover: app), tx: (handover: app), net: (handover: app), acc: (handover: app))"
 )
+DEFAULT_RUNTIME = "()"
+# A drone's link: batches of at most 16 KiB (the peer's side is negotiated down to it),
+# and a message reassembled from fragments is dropped past 16 KiB, so no sample a
+# drone holds is larger. The largest frame is 10,752 bytes (codec: an Evidence, 256 tags).
+RX_LIMIT_BYTES = 16 * 1024
+RING_SAMPLES = 512  # per subscriber: what may wait between Zenoh and a reader thread
 
 
 def zenoh_config(
@@ -95,8 +113,7 @@ def zenoh_config(
     """
     if mode not in MODES:
         raise ConfigError(f"zenoh mode must be one of {', '.join(MODES)}, not {mode!r}")
-    # Read once, when this process's first session starts: later settings are ignored.
-    os.environ.setdefault(RUNTIME_ENV, ONE_THREAD_RUNTIME)
+    _choose_runtime(mode)
     if not lease_s > 0:
         raise ConfigError(f"lease must be positive, got {lease_s}")
     for endpoint in (*connect, *listen):
@@ -112,6 +129,7 @@ def zenoh_config(
         "transport/link/tx/queue/size/data": TX_DATA_QUEUE_BATCHES,
         "transport/link/tx/queue/congestion_control/drop/wait_before_drop": WAIT_BEFORE_DROP_US,
     }
+    ours |= _link_limits(mode)
     if connect:
         ours["connect/endpoints"] = list(connect)
     if listen:
@@ -196,6 +214,27 @@ def publisher_session(config: zenoh.Config) -> Iterator[Callable[[str, bytes], N
         session.close()  # type: ignore[no-untyped-call]
 
 
+def _choose_runtime(mode: str) -> None:
+    """Zenoh's thread pools for this process (read once, when its first session
+    starts): one thread for a drone, zenoh's own for a router, unless the environment
+    already names one. A router does not keep the one-thread value a launcher set for
+    itself and passed on in the environment."""
+    if mode != "router":
+        os.environ.setdefault(RUNTIME_ENV, ONE_THREAD_RUNTIME)
+    elif os.environ.get(RUNTIME_ENV, ONE_THREAD_RUNTIME) == ONE_THREAD_RUNTIME:
+        os.environ[RUNTIME_ENV] = DEFAULT_RUNTIME
+
+
+def _link_limits(mode: str) -> dict[str, Any]:
+    """The largest message a non-router's link takes in (RX_LIMIT_BYTES)."""
+    if mode == "router":
+        return {}
+    return {
+        "transport/link/tx/batch_size": RX_LIMIT_BYTES,
+        "transport/link/rx/max_message_size": RX_LIMIT_BYTES,
+    }
+
+
 def _load(config_file: Path | None) -> zenoh.Config:
     if config_file is None:
         return zenoh.Config()
@@ -236,14 +275,15 @@ class ZenohBus:
         client_mode: bool,
         queue_limit: int = DEFAULT_QUEUE_LIMIT,
         rejoin_grace_s: float = DEFAULT_REJOIN_GRACE_S,
+        screen: Screen | None = None,
     ) -> None:
         self.session, self.mission, self.me = session, mission, me
         self.client_mode, self.rejoin_grace_s = client_mode, rejoin_grace_s
-        self.queue: deque[tuple[str, bytes]] = deque(maxlen=queue_limit)
-        self.overflow = 0
+        # Without a screen (tests, benchmarks): one queue of `queue_limit` samples.
+        self.receiver = Receiver(screen, queue_limit)
+        self._roster = MAX_DRONES if screen is None else screen.roster  # tokens we track
         self._lock = threading.Lock()
-        self._ready = threading.Event()
-        self._quiet: tuple[str, ...] = ()  # key prefixes queued without waking `wait`
+        self._ready = self.receiver.ready
         self._present: set[DroneId] = set()
         self._view: frozenset[DroneId] = frozenset({me})
         self._holding = False
@@ -252,15 +292,17 @@ class ZenohBus:
         self._token_events = 0  # bumped by every token callback
         self._view_events = -1  # the count `_view` was last worked out from
         self._closed = False
-        self._subscribers: list[zenoh.Subscriber[None]] = [
-            session.liveliness().declare_subscriber(
-                keys.all_alive(mission), self._on_token, history=True
-            ),
-            *(
-                session.declare_subscriber(k, self._on_sample, allowed_origin=zenoh.Locality.REMOTE)
-                for k in subscriptions
-            ),
+        self._tokens = session.liveliness().declare_subscriber(
+            keys.all_alive(mission), self._on_token, history=True
+        )
+        self._subscribers = [
+            session.declare_subscriber(
+                k, zenoh.handlers.RingChannel(RING_SAMPLES), allowed_origin=REMOTE
+            )
+            for k in subscriptions
         ]
+        for subscriber in self._subscribers:
+            self.receiver.start(_reader(subscriber.handler), zenoh.ZError)
         # Last: peers (and the launcher) take our token as "up", so everything else,
         # including the caller's signal handlers, should be in place by the time they see it.
         self._token = session.liveliness().declare_token(keys.alive(mission, me))
@@ -275,6 +317,7 @@ class ZenohBus:
         *,
         open_timeout_s: float = 10.0,
         queue_limit: int = DEFAULT_QUEUE_LIMIT,
+        screen: Screen | None = None,
     ) -> ZenohBus:
         """Open a session (retrying until `open_timeout_s`, wall) and declare everything.
 
@@ -291,27 +334,24 @@ class ZenohBus:
         try:
             client = json.loads(config.get_json("mode")) == "client"
             return cls(
-                session, mission, me, subscriptions, client_mode=client, queue_limit=queue_limit
+                session,
+                mission,
+                me,
+                subscriptions,
+                client_mode=client,
+                queue_limit=queue_limit,
+                screen=screen,
             )
         except BaseException:
             session.close()  # type: ignore[no-untyped-call]
             raise
 
-    # ---- zenoh callbacks: enqueue and signal, nothing else ------------------------------
-
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        item = (str(sample.key_expr), sample.payload.to_bytes())
-        with self._lock:
-            if len(self.queue) == self.queue.maxlen:
-                self.overflow += 1  # the deque drops its oldest sample
-            self.queue.append(item)
-        if not item[0].startswith(self._quiet):
-            self._ready.set()
+    # ---- the zenoh callback: liveliness only; record and signal, nothing else -----------
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         drone = keys.drone_of_alive_key(str(sample.key_expr))
-        if drone is None:
-            return
+        if drone is None or drone >= self._roster:
+            return  # not a roster member's: the set stays bounded whatever is declared
         with self._lock:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._present.add(drone)
@@ -331,17 +371,33 @@ class ZenohBus:
             raise TransportError(f"publish on {key}: {err}") from None
 
     def drain(self) -> list[tuple[str, bytes]]:
-        with self._lock:
-            items = list(self.queue)
-            self.queue.clear()
-        return items
+        return self.receiver.drain()
+
+    def pending(self) -> list[tuple[str, bytes]]:
+        """What the next `drain` would return so far, left queued (for tests)."""
+        return self.receiver.inbox.peek()
 
     def wait(self, timeout_s: float) -> None:
         self._ready.wait(max(0.0, timeout_s))
         self._ready.clear()  # before the drain that follows, so no arrival is missed
 
     def quiet(self, prefixes: tuple[str, ...]) -> None:
-        self._quiet = prefixes  # one reference swap: the callbacks read it unlocked
+        self.receiver.quiet = prefixes  # one reference swap: the readers read it unlocked
+
+    @property
+    def overflow(self) -> int:
+        """Samples dropped for want of room in their sender's queue."""
+        return sum(self.receiver.dropped().values())
+
+    @property
+    def dropped(self) -> Counter[str]:
+        """Samples dropped for want of room, by source (`swarmd.screen.Source`)."""
+        return self.receiver.dropped()
+
+    @property
+    def outsiders(self) -> Counter[Reason]:
+        """Samples the screen refused (their senders unauthenticated), by reason."""
+        return self.receiver.refused()
 
     def alive(self) -> frozenset[DroneId]:
         now = time.monotonic()
@@ -385,15 +441,29 @@ class ZenohBus:
             return
         self._closed = True
         # ZError: already gone with the session, nothing left to release.
+        with contextlib.suppress(zenoh.ZError):
+            self._tokens.undeclare()  # type: ignore[no-untyped-call]
         for subscriber in self._subscribers:
             with contextlib.suppress(zenoh.ZError):
                 subscriber.undeclare()  # type: ignore[no-untyped-call]
         with contextlib.suppress(zenoh.ZError):
             self._token.undeclare()  # type: ignore[no-untyped-call]
         self.session.close()  # type: ignore[no-untyped-call]
+        self.receiver.join(CLOSE_JOIN_S)  # their channels closed with the subscribers
 
     @property
     def connected(self) -> bool:
         """Whether this session has at least one router or peer link right now."""
         info = self.session.info
         return bool(info.routers_zid() or info.peers_zid())
+
+
+def _reader(handler: zenoh.handlers.Handler[zenoh.Sample]) -> Callable[[], tuple[str, bytes]]:
+    """A blocking `recv` of (key, payload) from a subscriber's channel; it raises
+    zenoh.ZError once the subscriber is undeclared."""
+
+    def recv() -> tuple[str, bytes]:
+        sample = handler.recv()
+        return str(sample.key_expr), sample.payload.to_bytes()
+
+    return recv

@@ -198,7 +198,7 @@ def test_quiet_samples_are_queued_without_waking_the_loop(
     left = keys.message(mid, 0, MessageKind.DECIDE, DroneId(0))
     receiver.quiet((keys.phase_prefix(mid, 0, MessageKind.DECIDE),))
     sender.publish(left, b"held")
-    wait_until(lambda: (left, b"held") in list(receiver.queue), 30.0, "the held sample")
+    wait_until(lambda: (left, b"held") in receiver.pending(), 30.0, "the held sample")
     started = time.monotonic()
     receiver.wait(2.0)  # not woken by it: the full timeout passes
     assert time.monotonic() - started >= 1.9
@@ -223,7 +223,7 @@ def fence(sender: ZenohBus, receiver: ZenohBus, mid: str) -> None:
     sample on the same key arrives after those (one session, one route, in order)."""
     key = keys.message(mid, 0, MessageKind.COMMIT, DroneId(0))
     sender.publish(key, b"fence")
-    wait_until(lambda: (key, b"fence") in list(receiver.queue), 30.0, "the fence")
+    wait_until(lambda: (key, b"fence") in receiver.pending(), 30.0, "the fence")
 
 
 # ---- a real mission ------------------------------------------------------------------------

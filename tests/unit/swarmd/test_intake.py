@@ -138,7 +138,7 @@ def test_a_quoted_envelope_that_does_not_verify_is_rejected_by_reason() -> None:
     assert [e.reason for e in events if isinstance(e, ev.Rejected)] == [Reason.BAD_SIGNATURE]
 
 
-def test_a_bad_mac_is_a_rejection_not_an_exception() -> None:
+def test_a_bad_mac_is_an_outsiders_refusal_not_an_exception() -> None:
     intake, node = make_intake(), make_node(step=1)
     key, frame = sample(commit(1))
     events = admit(intake, node, [(key, frame[:-1] + bytes([frame[-1] ^ 1]))])
@@ -147,8 +147,9 @@ def test_a_bad_mac_is_a_rejection_not_an_exception() -> None:
     tags = 5 * 8
     broken = bytearray(frame)
     broken[len(frame) - tags] ^= 1  # ...flipping the first tag's byte breaks ours
-    events = admit(intake, node, [(key, bytes(broken))])
-    assert [e.reason for e in events if isinstance(e, ev.Rejected)] == [Reason.BAD_MAC]
+    # Nothing authenticated it: counted with the outsiders, not fed to the core.
+    assert admit(intake, node, [(key, bytes(broken))]) == []
+    assert intake.outsiders == {Reason.BAD_MAC: 1}
 
 
 def test_the_step_lefts_decides_wait_until_we_are_at_our_next_point() -> None:
@@ -207,7 +208,7 @@ def test_garbage_on_a_protocol_key_is_counted_never_raised(kind: MessageKind) ->
     intake, node = make_intake(), make_node(step=0)
     key = keys.message(mission(), 0, kind, PEER)
     events = admit(intake, node, [(key, b"\xc1"), (key, b""), (key, bytes(5000))])
-    assert len(events) == 3 and all(isinstance(e, ev.Rejected) for e in events)
+    assert events == [] and intake.outsiders.total() == 3
 
 
 def test_deliberate_loss_drops_a_seeded_share_of_protocol_frames_only() -> None:

@@ -1,0 +1,85 @@
+"""Replays told apart from honest resends and honest late traffic.
+
+Pure code. The intake (`swarmd.intake`) notes the envelope of every authenticated
+message it hands to the core (or holds for it), and checks each frame it drains
+against those notes before decoding it.
+
+Definition. A frame is a **replay** when its envelope is byte-identical to one this
+drone already took in, and either
+  - the copy is for a step older than the one just left (no honest drone resends
+    anything that old), or
+  - it is one copy more than an honest sender publishes of one envelope: a DECIDE
+    goes out at most `max_retries` + 2 times (once, then once per attempt a peer
+    abstains in, `swarmd.core.decision.OwnDecision.answer`), every other message once.
+A copy within those bounds is an honest resend and goes on to the core, which counts
+it `duplicate`. A frame for a step already left that this drone never took in is
+honest late traffic (a peer's DECIDE after we moved on): `stale_step`, never `replay`.
+
+Replays are cheap to drop: a BLAKE2b digest and a dict look-up, before msgpack. Anyone
+can replay a frame (no key is needed), so replays are counted with the outsiders
+(docs/security.md §4). The notes cover the current step and the KEEP_STEPS before it,
+at most PER_SENDER_STEP envelopes per sender and step (an insider can sign any number
+of Evidence): a copy older than that, or past the cap, goes on undetected and is
+counted by the core (`stale_step` or `duplicate`), as before.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import Counter
+
+from swarmd.core.messages import MessageKind
+from swarmd.transport import keys
+
+KEEP_STEPS = 4  # steps before the current one whose envelopes are remembered
+PER_SENDER_STEP = 64  # envelopes remembered per sender and step
+DIGEST_BYTES = 16
+_DECIDE = keys.phase_segment(MessageKind.DECIDE)
+
+
+class Copies:
+    """The envelopes taken in lately, and how often each came again."""
+
+    def __init__(self, max_retries: int) -> None:
+        self.decide_sends = max_retries + 2  # the most an honest drone sends one DECIDE
+        self._seen: dict[bytes, list[int]] = {}  # digest -> [step, times received]
+        self._by_step: dict[int, list[bytes]] = {}
+        self._per_sender: Counter[tuple[int, int]] = Counter()  # (step, sender) -> notes
+
+    def note(self, envelope: bytes, step: int, sender: int) -> None:
+        """Remember an authenticated envelope of `sender` for `step` (taken in once)."""
+        digest = _digest(envelope)
+        if digest in self._seen or self._per_sender[step, sender] >= PER_SENDER_STEP:
+            return
+        self._per_sender[step, sender] += 1
+        self._seen[digest] = [step, 1]
+        self._by_step.setdefault(step, []).append(digest)
+
+    def is_replay(self, envelope: bytes, phase: str, current_step: int) -> bool:
+        """Whether a frame with this envelope, on a key of `phase`, is a replay for a
+        drone at `current_step` (see the module docstring); counts the copy."""
+        entry = self._seen.get(_digest(envelope))
+        if entry is None:
+            return False
+        entry[1] += 1
+        if entry[0] < current_step - 1:
+            return True
+        return entry[1] > (self.decide_sends if phase == _DECIDE else 1)
+
+    def forget_before(self, step: int) -> None:
+        """Drop the notes of steps before `step` - KEEP_STEPS."""
+        for old in [s for s in self._by_step if s < step - KEEP_STEPS]:
+            for digest in self._by_step.pop(old):
+                del self._seen[digest]
+            for slot in [k for k in self._per_sender if k[0] == old]:
+                del self._per_sender[slot]
+
+    def __len__(self) -> int:
+        return len(self._seen)
+
+
+def _digest(envelope: bytes) -> bytes:
+    return hashlib.blake2b(envelope, digest_size=DIGEST_BYTES).digest()
+
+
+__all__ = ["KEEP_STEPS", "PER_SENDER_STEP", "Copies"]

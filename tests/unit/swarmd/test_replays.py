@@ -1,0 +1,51 @@
+"""Replays against honest resends and honest late traffic (`swarmd.replays`)."""
+
+from __future__ import annotations
+
+from swarmd.replays import KEEP_STEPS, PER_SENDER_STEP, Copies
+
+COMMIT, DECIDE = "commit", "decide"
+
+
+def test_a_first_copy_is_never_a_replay_even_late() -> None:
+    copies = Copies(max_retries=2)
+    assert not copies.is_replay(b"env", COMMIT, current_step=5)  # never taken in: stale
+
+
+def test_a_second_copy_of_a_commit_is_a_replay() -> None:
+    copies = Copies(max_retries=2)
+    copies.note(b"env", step=3, sender=1)
+    assert copies.is_replay(b"env", COMMIT, current_step=3)
+    assert not copies.is_replay(b"other", COMMIT, current_step=3)
+
+
+def test_a_decide_may_come_max_retries_plus_two_times_then_it_is_a_replay() -> None:
+    copies = Copies(max_retries=2)
+    copies.note(b"decide", step=3, sender=1)
+    # Taken in once; the sender may publish it 4 times in all (held, then 3 answers).
+    assert [copies.is_replay(b"decide", DECIDE, current_step=4) for _ in range(4)] == [
+        False,
+        False,
+        False,
+        True,
+    ]
+
+
+def test_any_copy_older_than_the_step_just_left_is_a_replay() -> None:
+    copies = Copies(max_retries=2)
+    copies.note(b"decide", step=3, sender=1)
+    assert copies.is_replay(b"decide", DECIDE, current_step=5)
+
+
+def test_notes_are_bounded_per_sender_and_step_and_forgotten_with_old_steps() -> None:
+    copies = Copies(max_retries=2)
+    for i in range(PER_SENDER_STEP + 10):
+        copies.note(i.to_bytes(4), step=0, sender=1)
+    copies.note(b"another sender", step=0, sender=2)
+    assert len(copies) == PER_SENDER_STEP + 1
+    copies.note(b"later", step=KEEP_STEPS + 1, sender=1)
+    copies.forget_before(KEEP_STEPS + 1)
+    assert len(copies) == 1
+    assert not copies.is_replay((0).to_bytes(4), COMMIT, current_step=KEEP_STEPS + 1)
+    copies.note(b"fresh", step=0, sender=1)  # the cap for (0, 1) went with its notes
+    assert len(copies) == 2
