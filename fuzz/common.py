@@ -7,14 +7,22 @@ thing in the next: findings replay.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import tempfile
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import swarmd.config
 from swarmd.crypto import Signer
 from swarmd.mission import Clue, Manifest, Truth, load_clue, load_manifest, load_truth
+
+# Every loader builds its dataclass tree with `swarmd.config.from_mapping`, which asks
+# `typing.get_type_hints` for each class on every call: a third of a loader's time. The
+# classes never change, so the harnesses' process remembers the answers.
+swarmd.config.get_type_hints = functools.cache(typing.get_type_hints)  # type: ignore[attr-defined,assignment]
 
 MISSION_ID = "fuzz-mission"
 DRONES = 5

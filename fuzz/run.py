@@ -137,6 +137,10 @@ def _findings(text: str, work: Path) -> list[Finding]:
         # atheris prints the exception's line first, then its traceback.
         exception = trace.strip().splitlines()[0] if kind == "crash" and trace else ""
         found.append(Finding(kind, str(path), data[:1024].hex(), exception, trace))
+    if trace and not any(f.kind == "crash" for f in found):
+        # The child can die (SIGALRM, under load) before libFuzzer writes the input out:
+        # the exception is still a finding, and the corpus holds its parents.
+        found.append(Finding("crash", "", "", trace.strip().splitlines()[0], trace))
     return found
 
 

@@ -71,7 +71,8 @@ class _Mission:
         manifest = self.mission.manifest
         try:
             clue = load_clue(self.scratch.write(text, suffix), manifest)
-            _start(manifest, Signer.from_hex(clue.private_key), me=clue.drone_id, clue=clue)
+            Signer.from_hex(clue.private_key)
+            _start(manifest, None, me=clue.drone_id, clue=clue)
         except SwarmError as err:
             return type(err).__name__
         return PARSED
@@ -96,8 +97,9 @@ class _Mission:
         return self.scratch.write(body, ".json")
 
 
-def _start(manifest: Manifest, signer: Signer, *, me: int, clue: Clue | None = None) -> None:
-    """What `Daemon.__init__` and its first turn make of a loaded mission."""
+def _start(manifest: Manifest, signer: Signer | None, *, me: int, clue: Clue | None = None) -> None:
+    """What `Daemon.__init__` and its first turn make of a loaded mission (its MAC keys
+    only with a `signer`: for a clue they depend on the fixed manifest alone)."""
     if clue is None:
         offsets = tuple((0.0,) * manifest.dim for _ in manifest.steps)
     else:
@@ -106,7 +108,8 @@ def _start(manifest: Manifest, signer: Signer, *, me: int, clue: Clue | None = N
     node = Node(protocol_params(manifest), me, offsets, rng)  # type: ignore[arg-type]
     node.start(0.0)
     Decoder.from_manifest(manifest)
-    PairwiseMacs(signer, manifest.drone_keys, me, manifest.mission_id)
+    if signer is not None:
+        PairwiseMacs(signer, manifest.drone_keys, me, manifest.mission_id)
 
 
 def _check_truth(truth: Truth, manifest: Manifest) -> None:
