@@ -24,8 +24,9 @@ a signal), then writes its stats (JSON: what it sent, the rate it achieved, what
 it heard) to --stats or, without it, one line to stderr. The rate is paced against
 the clock and measured: `achieved_hz` is what was put, not what was asked.
 
-Exit: 0 after --for, 128 + N after signal N, 1 if it could not connect (refused, e.g.
-by a TLS router: the stats say `connected: false` and why), 2 bad usage or input.
+Exit: 0 after --for, 128 + N after signal N, 1 if it could not connect within
+CONNECT_TIMEOUT_S (refused, e.g. by a TLS router: the stats say `connected: false` and
+why; 1 even if a signal ended its retries), 2 bad usage or input.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ TICK_S = 0.002  # pacing granularity: at 2 x 10^4/s, 40 messages per tick
 IDLE_TICK_S = 0.05  # sniff and impersonate: how often the listener is drained
 MAX_BURST = 2000  # messages per tick at most, so a stall is not followed by a spike
 LISTEN_QUEUE = 65_536
-CONNECT_TIMEOUT_S = 5.0
+CONNECT_TIMEOUT_S = 2.0  # a router that is up refuses at once; this is for one starting
 PUBLISHER_CACHE = 512
 FLOOD_POOL = 512  # pre-built (key, payload) pairs per step, cycled
 TOKEN_EVERY = 50  # in a flood on liveliness, one token churn per this many messages
@@ -132,7 +133,7 @@ def main(args: argparse.Namespace) -> int:
         except TransportError as err:
             stats.refused = str(err)
             _write_stats(stats, args.stats)
-            return EXIT_REFUSED if not signals else 128 + signals[0]
+            return EXIT_REFUSED  # even if a signal cut the retries short: it never got in
         stats.connected = True
         forger = pay.Forger(_target(manifest), signer, stolen)
         try:

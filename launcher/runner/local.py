@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING
 
 from adversary.emitter import emitter_flags
 from adversary.outsider_schedule import Attack
-from launcher.runner.outsiders import outsider_argv
+from launcher.runner.outsiders import clear_stale, outsider_argv
 from swarmd.core.messages import DroneId
 from swarmd.errors import TransportError
 from swarmd.vehicle import rf
@@ -334,6 +334,7 @@ class Swarm:
             transport=self._transport_flags(None),
             tls_ca=None if tls_dir is None else tls_dir / "ca.pem",
         )
+        clear_stale(s.log_dir, attack)
         name = f"outsider-{attack.label}"
         return self.supervisor.spawn(name, "outsider", argv, s.log_dir / f"{name}.out")
 

@@ -43,6 +43,12 @@ def outsider_argv(
     return [*argv, "--no-multicast", *transport]
 
 
+def clear_stale(log_dir: Path, attack: Attack) -> None:
+    """Remove a previous run's stats of `attack`, which must never pass for this run's
+    (the launcher clears old logs by suffix, and stats are .json)."""
+    stats_path(log_dir, attack).unlink(missing_ok=True)
+
+
 def outsider_reports(log_dir: Path, attacks: tuple[Attack, ...]) -> list[dict[str, Any]]:
     """Each outsider as planned and, if it wrote them, its stats (else `stats: null`:
     it never ran to its end, which is worth seeing)."""
