@@ -140,6 +140,10 @@ def check_args(args: argparse.Namespace) -> None:
             raise ConfigError(f"{flag} {path}: no such file")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
+    if args.tls is not None and args.mode != "client":
+        # A drone's certificate is a client's (only the router's may serve), and the
+        # router is where the ACL holds.
+        raise ConfigError("--tls needs --mode client: the mission's router enforces its ACL")
     if args.gcs is not None:
         check_gcs_url(args.gcs)
     deliberate_loss(args)  # a fraction outside [0, 1) is refused before anything starts
