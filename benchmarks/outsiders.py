@@ -134,6 +134,7 @@ def fly(
         "drone_peak_rss_mib": {
             "median": round(statistics.median(rss), 1) if rss else None,
             "max": round(rss[-1], 1) if rss else None,
+            "processes_sampled": len(rss),
         },
         "rejections": summary["rejections"],
         "refused_from_outsiders": summary.get("outsiders"),
