@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -68,8 +69,10 @@ def sim_config(args: argparse.Namespace, manifest: Manifest) -> SimConfig:
         raise ConfigError(f"--from-step must be in [0, {manifest.waypoints - 1}]")
     if not 0 <= args.loss < 1:
         raise ConfigError("--loss must be in [0, 1)")
-    if args.burst is not None and not args.burst >= 1:  # also refuses NaN
-        raise ConfigError("--burst must be at least 1 copy")
+    if args.burst is not None and not 1 <= args.burst < math.inf:  # also refuses NaN
+        raise ConfigError(
+            f"--burst must be a finite number of copies, at least 1, got {args.burst}"
+        )
     return SimConfig(
         zombies=args.zombies,
         strategy=args.strategy,

@@ -40,6 +40,7 @@ from swarmd.mission import (
     validate_manifest,
 )
 
+MAX_WAYPOINTS = 1000  # a mission's steps; each is certified, so the bound keeps a plan finite
 RADIUS_GROWTH = 1.5  # factor by which the radii grow when a budget does not certify
 RADIUS_DRAW_SPREAD = 1.25  # r_s is drawn in [r, 1.25 r] for the current base radius r
 LEG_LENGTH_M = (200.0, 600.0)  # random paths: horizontal leg length range
@@ -301,11 +302,15 @@ def _refusal(request: PlanRequest, budget: int, m_star: int, radius: float) -> s
     need = 2 * (request.faults or 0) + m_star + request.slack + 1
     best = f"the largest certified budget is f = {budget}" if budget >= 0 else "no budget certifies"
     return (
-        f"cannot certify {request.faults} faults with {request.drones} drones in {request.dim}-D: "
+        f"cannot certify {_asked(request.faults)} with {request.drones} drones in {request.dim}-D: "
         f"at radius {radius:.0f} m a far fake sphere catches m* = {m_star} honest points, so "
         f"n > 2f + m* + slack needs at least {need} drones; {best}. Use --faults {max(budget, 0)}, "
         f"add drones, raise --radius-max, lower --sigma, or raise --error-ratio."
     )
+
+
+def _asked(faults: int | None) -> str:
+    return "any fault budget" if faults is None else f"{faults} faults"
 
 
 def _check_request(request: PlanRequest) -> None:
@@ -314,14 +319,20 @@ def _check_request(request: PlanRequest) -> None:
         problems.append(f"--dim must be 2 or 3, got {request.dim}")
     if not request.dim + 1 <= request.drones <= MAX_DRONES:  # not one array sized first
         problems.append(f"--drones must be in [d + 1, {MAX_DRONES}] (the roster's format cap)")
-    if request.path_enu_m is None and request.waypoints < 1:
-        problems.append("--waypoints must be at least 1")
+    if not 1 <= request.waypoints <= MAX_WAYPOINTS:
+        problems.append(f"--waypoints (or the --path length) must be in [1, {MAX_WAYPOINTS}]")
     if request.path_enu_m is not None and any(len(p) != request.dim for p in request.path_enu_m):
         problems.append(f"every path point must have {request.dim} coordinates")
-    if not 0 < request.radius_min_m <= request.radius_max_m:
-        problems.append("radius limits must satisfy 0 < --radius-min <= --radius-max")
-    if request.sigma_m < 0 or (request.tolerance_m is not None and request.tolerance_m <= 0):
-        problems.append("--sigma must be >= 0 and --tolerance > 0")
+    if not 0 < request.radius_min_m <= request.radius_max_m < math.inf:  # NaN too
+        problems.append("radius limits must satisfy 0 < --radius-min <= --radius-max < inf")
+    tolerance = request.tolerance_m
+    if not 0 <= request.sigma_m < math.inf or not (tolerance is None or 0 < tolerance < math.inf):
+        problems.append("--sigma must be finite and >= 0, and --tolerance finite and > 0")
+    if request.seed < 0:
+        problems.append(f"--seed must be >= 0, got {request.seed}")
+    origin = request.origin
+    if not (-90 <= origin.lat_deg <= 90 and -180 <= origin.lon_deg <= 180):
+        problems.append("--origin must be a latitude in [-90, 90] and a longitude in [-180, 180]")
     if request.faults is not None and request.faults < 0:
         problems.append("--faults must be >= 0 or 'auto'")
     if not 0 < request.error_ratio <= 10 or not 0 < request.elevation_max_deg <= 90:
