@@ -33,7 +33,7 @@ OTHER = "other"  # a hook's extra subscriptions (a zombie's coalition channel)
 # Hooked shells file relayed or undecodable envelopes under this phase
 # (`keys.raw_message`); they pass only if their tag is the key's drone's.
 _PHASES = frozenset({keys.phase_segment(k) for k in MessageKind} | {"raw"})
-_MAX_DIGITS = 6  # a step (at most codec.MAX_COUNTER) or a drone id, in decimal
+_MAX_DIGITS = keys.MAX_ID_DIGITS
 
 
 class Screen:

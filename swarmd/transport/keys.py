@@ -13,6 +13,7 @@ from __future__ import annotations
 from swarmd.core.messages import DroneId, MessageKind
 
 ROOT = "geoswarm"
+MAX_ID_DIGITS = 10  # a step or drone id in a key, in decimal, at most (codec.MAX_COUNTER fits)
 
 
 def message(mission: str, step: int, phase: MessageKind, drone: DroneId) -> str:
@@ -40,7 +41,8 @@ def step_and_phase(mission: str, key: str) -> tuple[int, str] | None:
         return None
     step, _, rest = key[len(prefix) :].partition("/")
     phase = rest.partition("/")[0]
-    return (int(step), phase) if step.isdigit() and phase else None
+    ok = step.isascii() and step.isdecimal() and len(step) <= MAX_ID_DIGITS
+    return (int(step), phase) if ok and phase else None
 
 
 def alive(mission: str, drone: DroneId) -> str:
@@ -52,9 +54,11 @@ def all_alive(mission: str) -> str:
 
 
 def drone_of_alive_key(key: str) -> DroneId | None:
-    """The drone id at the end of a liveliness key, or None if it is not one."""
+    """The drone id at the end of a liveliness key, or None if it is not one (anyone
+    can declare a token: '²' passes isdigit and fails int, and so do 5,000 digits)."""
     tail = key.rsplit("/", 1)[-1]
-    return DroneId(int(tail)) if tail.isdigit() else None
+    ok = tail.isascii() and tail.isdecimal() and len(tail) <= MAX_ID_DIGITS
+    return DroneId(int(tail)) if ok else None
 
 
 def telemetry(mission: str, drone: DroneId) -> str:

@@ -55,18 +55,27 @@ class Receiver:
 
     def offer(self, key: str, payload: bytes) -> None:
         """Screen one sample; queue it and wake the loop if it passes."""
-        verdict = ANY if self.screen is None else self.screen.screen(key, payload)
-        if isinstance(verdict, Reason):
+        self.offer_all([(key, payload)])
+
+    def offer_all(self, samples: list[Sample]) -> None:
+        """Screen samples; queue those that pass and wake the loop for them."""
+        screen, refused, wake = self.screen, Counter[Reason](), False
+        for key, payload in samples:
+            verdict = ANY if screen is None else screen.screen(key, payload)
+            if isinstance(verdict, Reason):
+                refused[verdict] += 1
+                continue
+            self.inbox.put(verdict, key, payload)
+            wake = wake or not key.startswith(self.quiet)
+        if refused:
             with self._count_lock:  # several readers count
-                self.outsiders[verdict] += 1
-            return
-        self.inbox.put(verdict, key, payload)
-        if not key.startswith(self.quiet):
+                self.outsiders.update(refused)
+        if wake:
             self.ready.set()
 
-    def start(self, recv: Callable[[], Sample], closed: type[BaseException]) -> None:
-        """A reader thread that offers every `recv()` until it raises `closed` (the
-        channel is gone: the subscriber was undeclared)."""
+    def start(self, recv: Callable[[], list[Sample]], closed: type[BaseException]) -> None:
+        """A reader thread that offers every batch `recv()` returns until it raises
+        `closed` (the channel is gone: the subscriber was undeclared)."""
         thread = threading.Thread(target=self._read, args=(recv, closed), daemon=True)
         self._threads.append(thread)
         thread.start()
@@ -93,14 +102,14 @@ class Receiver:
         """A copy of what the inbox dropped for want of room so far, by source."""
         return self.inbox.dropped_copy()
 
-    def _read(self, recv: Callable[[], Sample], closed: type[BaseException]) -> None:
+    def _read(self, recv: Callable[[], list[Sample]], closed: type[BaseException]) -> None:
         while True:
             try:
-                key, payload = recv()
+                samples = recv()
             except closed:
                 return
             try:
-                self.offer(key, payload)
+                self.offer_all(samples)
             except BaseException as err:  # our bug: the loop raises it (with its traceback)
                 self._failure = err
                 self.ready.set()

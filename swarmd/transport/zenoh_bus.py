@@ -9,7 +9,7 @@ channel (RING_SAMPLES, drop-oldest, in Rust), and a reader thread per subscriber
 (`swarmd.transport.inbox`); the daemon's single loop `wait`s and `drain`s. With the
 GIL off Zenoh's one runtime thread, a flood no longer starves the link's keep-alives
 (docs/security.md §4). A drone's link also refuses any message over RX_LIMIT_BYTES.
-Only liveliness events, which are few, still come by callback.
+Liveliness events come the same way, through a ring and a thread of their own.
 
 Membership is Zenoh liveliness: each drone declares `keys.alive(mission, me)` and
 subscribes to `keys.all_alive(mission)` with history, so tokens present before we
@@ -49,6 +49,7 @@ from swarmd.core.reasons import Reason
 from swarmd.errors import ConfigError, TransportError
 from swarmd.screen import Screen
 from swarmd.transport import keys, tls
+from swarmd.transport.inbox import Sample
 from swarmd.transport.receiver import Receiver
 
 DEFAULT_LEASE_S = 1.0
@@ -84,6 +85,11 @@ DEFAULT_RUNTIME = "()"
 # drone holds is larger. The largest frame is 10,752 bytes (codec: an Evidence, 256 tags).
 RX_LIMIT_BYTES = 16 * 1024
 RING_SAMPLES = 512  # per subscriber: what may wait between Zenoh and a reader thread
+READ_BATCH = 256  # samples a reader takes from its ring per wake-up, at most
+# Token events waiting for their reader. One lost would hide a departure (or an arrival)
+# until the next event for that drone; an outsider churning tokens outside the roster
+# fills the ring only while its reader is starved of CPU for the whole ring.
+TOKEN_RING = 4096
 
 
 def zenoh_config(
@@ -293,8 +299,12 @@ class ZenohBus:
         self._view_events = -1  # the count `_view` was last worked out from
         self._closed = False
         self._tokens = session.liveliness().declare_subscriber(
-            keys.all_alive(mission), self._on_token, history=True
+            keys.all_alive(mission), zenoh.handlers.RingChannel(TOKEN_RING), history=True
         )
+        self._token_reader = threading.Thread(
+            target=self._watch_tokens, args=(_batches(self._tokens.handler),), daemon=True
+        )
+        self._token_reader.start()
         self._subscribers = [
             session.declare_subscriber(
                 k, zenoh.handlers.RingChannel(RING_SAMPLES), allowed_origin=REMOTE
@@ -346,12 +356,24 @@ class ZenohBus:
             session.close()  # type: ignore[no-untyped-call]
             raise
 
-    # ---- the zenoh callback: liveliness only; record and signal, nothing else -----------
+    # ---- liveliness: a reader thread, like the samples' ------------------------------------
+
+    def _watch_tokens(self, recv: Callable[[], list[zenoh.Sample]]) -> None:
+        """Apply token events until the subscriber is undeclared. Each is a roster
+        member's PUT or DELETE; any other id is ignored, so the set stays bounded
+        whatever an outsider declares."""
+        while True:
+            try:
+                batch = recv()
+            except zenoh.ZError:
+                return
+            for sample in batch:
+                self._on_token(sample)
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         drone = keys.drone_of_alive_key(str(sample.key_expr))
         if drone is None or drone >= self._roster:
-            return  # not a roster member's: the set stays bounded whatever is declared
+            return
         with self._lock:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._present.add(drone)
@@ -450,6 +472,7 @@ class ZenohBus:
             self._token.undeclare()  # type: ignore[no-untyped-call]
         self.session.close()  # type: ignore[no-untyped-call]
         self.receiver.join(CLOSE_JOIN_S)  # their channels closed with the subscribers
+        self._token_reader.join(CLOSE_JOIN_S)
 
     @property
     def connected(self) -> bool:
@@ -458,12 +481,21 @@ class ZenohBus:
         return bool(info.routers_zid() or info.peers_zid())
 
 
-def _reader(handler: zenoh.handlers.Handler[zenoh.Sample]) -> Callable[[], tuple[str, bytes]]:
-    """A blocking `recv` of (key, payload) from a subscriber's channel; it raises
-    zenoh.ZError once the subscriber is undeclared."""
+def _reader(handler: zenoh.handlers.Handler[zenoh.Sample]) -> Callable[[], list[Sample]]:
+    """A blocking read of every (key, payload) waiting in a subscriber's channel, at
+    least one (`recv` blocks with the GIL released; `try_recv` then takes the rest
+    without a hand-off each); it raises zenoh.ZError once the subscriber is undeclared."""
+    take = _batches(handler)
+    return lambda: [(str(s.key_expr), s.payload.to_bytes()) for s in take()]
 
-    def recv() -> tuple[str, bytes]:
-        sample = handler.recv()
-        return str(sample.key_expr), sample.payload.to_bytes()
+
+def _batches(handler: zenoh.handlers.Handler[zenoh.Sample]) -> Callable[[], list[zenoh.Sample]]:
+    """`_reader`'s batches of samples as they are."""
+
+    def recv() -> list[zenoh.Sample]:
+        batch = [handler.recv()]
+        while len(batch) < READ_BATCH and (more := handler.try_recv()) is not None:
+            batch.append(more)
+        return batch
 
     return recv

@@ -36,7 +36,10 @@ def test_rf_and_other_keys_share_one_queue_each() -> None:
     ("tail", "reason"),
     [
         ("0/commit/9", Reason.UNKNOWN_SENDER),  # the roster is 0..4
-        ("0/commit/99999999", Reason.MALFORMED),
+        ("0/commit/99999999", Reason.UNKNOWN_SENDER),
+        ("0/commit/999999999999", Reason.MALFORMED),
+        ("²/commit/1", Reason.MALFORMED),  # isdigit, but int() refuses it
+        ("9" * 5000 + "/commit/1", Reason.MALFORMED),
         ("0/commit/-1", Reason.MALFORMED),
         ("0/commit/١", Reason.MALFORMED),  # a decimal digit, not an ASCII one
         ("0/gossip/1", Reason.UNKNOWN_PHASE),
@@ -79,3 +82,11 @@ def test_a_frame_larger_than_any_real_one_is_oversized() -> None:
     screen = make_screen()
     key = keys.message(mission(), 0, MessageKind.EVIDENCE, PEER)
     assert screen.screen(key, bytes(screen.max_frame_bytes + 1)) == Reason.OVERSIZED
+
+
+def test_keys_that_int_would_refuse_are_no_protocol_or_token_keys() -> None:
+    prefix = keys.all_messages(mission()).removesuffix("**")
+    for step in ("²", "9" * 5000, "١"):
+        assert keys.step_and_phase(mission(), f"{prefix}{step}/commit/1") is None
+        assert keys.drone_of_alive_key(f"geoswarm/m/alive/{step}") is None
+    assert keys.step_and_phase(mission(), f"{prefix}12/commit/1") == (12, "commit")

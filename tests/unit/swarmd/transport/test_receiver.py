@@ -17,12 +17,12 @@ class ClosedError(Exception):
     """The fake channel's end."""
 
 
-def channel(samples: list[tuple[str, bytes]]) -> Callable[[], tuple[str, bytes]]:
-    items = iter(samples)
+def channel(samples: list[tuple[str, bytes]]) -> Callable[[], list[tuple[str, bytes]]]:
+    batches = iter([samples[:1], samples[1:]])  # as a reader takes them: one, then the rest
 
-    def recv() -> tuple[str, bytes]:
+    def recv() -> list[tuple[str, bytes]]:
         try:
-            return next(items)
+            return next(batches)
         except StopIteration:
             raise ClosedError from None
 
@@ -66,8 +66,8 @@ def test_quiet_keys_are_queued_without_waking_the_loop() -> None:
 def test_a_reader_that_fails_makes_the_next_drain_raise() -> None:
     receiver = Receiver(None, queue_limit=3)
 
-    def broken() -> tuple[str, bytes]:
-        return 1, b"x"  # type: ignore[return-value]  # a key that is no str: our bug
+    def broken() -> list[tuple[str, bytes]]:
+        return [(1, b"x")]  # type: ignore[list-item]  # a key that is no str: our bug
 
     receiver.start(broken, ClosedError)
     receiver.join(30.0)
