@@ -7,9 +7,9 @@ alone (the manifest's keys): a protocol frame's verified header and, for a Revea
 or a Decide, its position; a telemetry report; an emitter; a liveliness token.
 
 `report()` tallies it and looks for leaks before reveal: a position of drone i in
-step s heard (on telemetry or any channel but the Reveal itself) before drone i's
-Reveal of step s was heard, within the mission's tolerance of the point it then
-revealed. Each is reported with its lead time. A channel that suppresses, delays
+step s heard on telemetry (the bus channel that carries positions besides the Reveal)
+before drone i's Reveal of step s was heard, within the mission's tolerance of the
+point it then revealed. Each is reported with its lead time. A channel that suppresses, delays
 or coarsens its positions until the Reveal shows zero leaks here: this is the
 listener that proves such a fix.
 """

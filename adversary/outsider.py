@@ -24,7 +24,8 @@ a signal), then writes its stats (JSON: what it sent, the rate it achieved, what
 it heard) to --stats or, without it, one line to stderr. The rate is paced against
 the clock and measured: `achieved_hz` is what was put, not what was asked.
 
-Exit: 0 after --for, 128 + N after signal N, 1 if it could not connect within
+Exit: 0 after --for, 128 + N after signal N, 70 on our own bug (a traceback; the
+stats say `crashed`), 1 if it could not connect within
 CONNECT_TIMEOUT_S (refused, e.g. by a TLS router: the stats say `connected: false` and
 why; 1 even if a signal ended its retries), 2 bad usage or input.
 """
@@ -36,6 +37,7 @@ import contextlib
 import json
 import sys
 import time
+import traceback
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -49,6 +51,7 @@ from swarmd import cli as swarmd_cli
 from swarmd.config import write_json_atomic
 from swarmd.core.messages import DroneId
 from swarmd.crypto import Signer
+from swarmd.daemon import EXIT_CRASHED
 from swarmd.errors import ConfigError, TransportError
 from swarmd.mission import load_clue, load_manifest
 from swarmd.transport.zenoh_bus import tls_client_config, zenoh_config
@@ -72,7 +75,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--rate", type=float, help="messages per second (default per mode)")
     p.add_argument("--keys", help=f"comma-separated key families: {', '.join(FAMILIES)}")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--victim", type=int, default=0, help="impersonate: the real drone's id")
+    p.add_argument("--victim", type=int, help="impersonate: the real drone's id (default 0)")
     p.add_argument("--stolen-clue", type=Path, help="forge: sign as this clue's drone")
     p.add_argument("--out", type=Path, help="sniff: JSON lines here (default stdout)")
     p.add_argument("--stats", type=Path, help="the stats JSON here (default: stderr)")
@@ -97,10 +100,12 @@ def attack_of(args: argparse.Namespace) -> Attack:
 def main(args: argparse.Namespace) -> int:
     """Run one outsider from its parsed flags; the exit code (see the module doc)."""
     attack = attack_of(args)
+    _check_mode_flags(args)
     if not args.manifest.is_file():
         raise ConfigError(f"--manifest {args.manifest}: no such file")
     manifest = load_manifest(args.manifest)
-    if not 0 <= args.victim < manifest.drones:
+    victim = DroneId(0 if args.victim is None else args.victim)
+    if not 0 <= victim < manifest.drones:
         raise ConfigError(f"--victim must be a drone id in [0, {manifest.drones - 1}]")
     signer, stolen = Signer.generate(), None
     if args.stolen_clue is not None:
@@ -119,15 +124,33 @@ def main(args: argparse.Namespace) -> int:
         stats.connected = True
         forger = pay.Forger(target_of(manifest), signer, stolen)
         try:
-            victim = DroneId(args.victim)
             outsider = Outsider(
                 session, manifest, attack, stats=stats, forger=forger, out=out, victim=victim
             )
             outsider.run(lambda: bool(signals))
+        except Exception:
+            traceback.print_exc()  # our own bug: loud, with the daemon's crash code
+            stats.extra["crashed"] = True
+            _write_stats(stats, args.stats)
+            return EXIT_CRASHED
         finally:
             session.close()  # type: ignore[no-untyped-call]
     _write_stats(stats, args.stats)
     return 128 + signals[0] if signals else 0
+
+
+# The flags only one mode uses, refused with any other (a flag that would be ignored).
+_MODE_FLAGS = (
+    ("--stolen-clue", "stolen_clue", "forge"),
+    ("--out", "out", "sniff"),
+    ("--victim", "victim", "impersonate"),
+)
+
+
+def _check_mode_flags(args: argparse.Namespace) -> None:
+    for flag, dest, mode in _MODE_FLAGS:
+        if getattr(args, dest) is not None and args.attack != mode:
+            raise ConfigError(f"{flag} is for {mode} only, not {args.attack}")
 
 
 def _config(args: argparse.Namespace) -> zenoh.Config:

@@ -153,7 +153,7 @@ class Outsider:
         for key, payload, t_s, token in items:
             if self.attack.mode == "sniff":
                 self._sniffed(key, payload, t_s, token)
-            elif token is None:
+            if token is None:
                 self._track(key, payload)
 
     def _sniffed(self, key: str, payload: bytes, t_s: float, token: bool | None) -> None:
