@@ -40,6 +40,7 @@ TOKEN_EVERY = 50  # in a flood on liveliness, one token churn per this many mess
 TOKENS_HELD = 16
 MAX_RECORDS = 1_000_000  # sniff: JSON lines written at most
 REPLAY_KEPT = 4096
+REPLAY_REFRESH = 64
 EMITTER_REFRESH_S = 0.25
 Heard = tuple[str, bytes, float, bool | None]
 
@@ -112,6 +113,10 @@ class Outsider:
         self._tokens: deque[Any] = deque()
         self.eavesdropper = Eavesdropper(self.decoder, manifest.tolerance_m)
         self.recorded: deque[tuple[str, bytes, int]] = deque(maxlen=REPLAY_KEPT)
+        self._recorded_total = 0
+        # The frames of earlier steps, worked out again when the step or REPLAY_REFRESH
+        # more recordings have come (not on every send: REPLAY_KEPT frames each time).
+        self._old: tuple[tuple[int, int], list[tuple[str, bytes, int]]] = ((-1, -1), [])
         self.fresh: deque[tuple[str, bytes]] = deque(maxlen=REPLAY_KEPT)
         self._pool: tuple[int, list[tuple[zenoh.Publisher, bytes, str]]] = (-1, [])
         self._serial = 0
@@ -175,6 +180,7 @@ class Outsider:
                 self.step = max(self.step, message.header.step)
         if self.attack.mode == "replay" and slot[0] <= self.step:
             self.recorded.append((key, payload, slot[0]))
+            self._recorded_total += 1
             self.fresh.append((key, payload))
         self.stats.steps_seen = self.step
 
@@ -322,7 +328,10 @@ class Outsider:
             self.put(*self.fresh.popleft(), "protocol")
             self._tally("replayed_same_step")
             return
-        old = [r for r in self.recorded if r[2] < self.step]
+        version = (self.step, self._recorded_total // REPLAY_REFRESH)
+        if self._old[0] != version:
+            self._old = (version, [r for r in self.recorded if r[2] < self.step])
+        old = self._old[1]
         if not old:
             return
         key, payload, step = self.rng.choice(old)
