@@ -6,14 +6,16 @@ against those notes before decoding it.
 
 Definition. A frame is a **replay** when its envelope is byte-identical to one this
 drone already took in, and either
-  - the copy is for a step older than the one just left (no honest drone resends
-    anything that old), or
-  - it is one copy more than an honest sender publishes of one envelope: a DECIDE
-    goes out at most `max_retries` + 2 times (once, then once per attempt a peer
-    abstains in, `swarmd.core.decision.OwnDecision.answer`), every other message once.
-A copy within those bounds is an honest resend and goes on to the core, which counts
-it `duplicate`. A frame for a step already left that this drone never took in is
-honest late traffic (a peer's DECIDE after we moved on): `stale_step`, never `replay`.
+  - the copy is for a step older than the one just left: no honest drone sends
+    anything that old again, or
+  - it is a COMMIT, WITHDRAW or ABSTAIN: an honest drone sends each of those once
+    (commitments are vouched for, never resent: `swarmd.core.recovery`).
+An honest drone does send its REVEAL and DECIDE again, byte-identical: to a peer that
+abstained (`swarmd.core.decision.OwnDecision.answer`) or asked for it
+(`swarmd.core.recovery`). A copy of one of those for the current step or the one just
+left is therefore not told apart from a resend: it goes on to the core, which counts it
+`duplicate`. A frame for a step already left that this drone never took in is honest
+late traffic (a peer's DECIDE after we moved on): `stale_step`, never `replay`.
 
 Replays are cheap to drop: a BLAKE2b digest and a dict look-up, before msgpack. Anyone
 can replay a frame (no key is needed), so replays are counted with the outsiders
@@ -34,14 +36,15 @@ from swarmd.transport import keys
 KEEP_STEPS = 4  # steps before the current one whose envelopes are remembered
 PER_SENDER_STEP = 64  # envelopes remembered per sender and step
 DIGEST_BYTES = 16
-_DECIDE = keys.phase_segment(MessageKind.DECIDE)
+SENT_ONCE = frozenset(
+    keys.phase_segment(k) for k in (MessageKind.COMMIT, MessageKind.WITHDRAW, MessageKind.ABSTAIN)
+)
 
 
 class Copies:
     """The envelopes taken in lately, and how often each came again."""
 
-    def __init__(self, max_retries: int) -> None:
-        self.decide_sends = max_retries + 2  # the most an honest drone sends one DECIDE
+    def __init__(self) -> None:
         self._seen: dict[bytes, list[int]] = {}  # digest -> [step, times received]
         self._by_step: dict[int, list[bytes]] = {}
         self._per_sender: Counter[tuple[int, int]] = Counter()  # (step, sender) -> notes
@@ -62,9 +65,7 @@ class Copies:
         if entry is None:
             return False
         entry[1] += 1
-        if entry[0] < current_step - 1:
-            return True
-        return entry[1] > (self.decide_sends if phase == _DECIDE else 1)
+        return entry[0] < current_step - 1 or phase in SENT_ONCE
 
     def forget_before(self, step: int) -> None:
         """Drop the notes of steps before `step` - KEEP_STEPS."""

@@ -34,6 +34,7 @@ OTHER = "other"  # a hook's extra subscriptions (a zombie's coalition channel)
 # (`keys.raw_message`); they pass only if their tag is the key's drone's.
 _PHASES = frozenset({keys.phase_segment(k) for k in MessageKind} | {"raw"})
 _MAX_DIGITS = keys.MAX_ID_DIGITS
+KEY_CACHE = 4096  # protocol keys whose parse is remembered
 
 
 class Screen:
@@ -47,6 +48,9 @@ class Screen:
         self._mine = MAC_BYTES * macs.me  # where our tag starts, after the envelope
         self._prefix_msg = keys.all_messages(mission).removesuffix("**")
         self._prefix_rf = keys.all_gnss_emitters(mission).removesuffix("*")
+        # Keys seen lately and what they claim: a flood cycles a few hundred keys, and
+        # a step's honest keys come several times (resends, every peer's copy).
+        self._claims: dict[str, int | Reason] = {}
 
     def screen(self, key: str, payload: bytes) -> Source | Reason:
         """The queue for one sample, or why it is refused (its sender unauthenticated)."""
@@ -54,7 +58,11 @@ class Screen:
             if len(payload) > self.max_frame_bytes:
                 return Reason.OVERSIZED
             return RF if key.startswith(self._prefix_rf) else OTHER
-        sender = self._sender_of(key)
+        sender = self._claims.get(key)
+        if sender is None:
+            if len(self._claims) >= KEY_CACHE:
+                self._claims.clear()  # a bound, not an LRU: refilling costs one parse per key
+            sender = self._claims[key] = self._sender_of(key)
         if isinstance(sender, Reason):
             return sender
         return self._authentic(payload, sender)

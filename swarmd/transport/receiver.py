@@ -59,11 +59,12 @@ class Receiver:
 
     def offer_all(self, samples: list[Sample]) -> None:
         """Screen samples; queue those that pass and wake the loop for them."""
-        screen, refused, wake = self.screen, Counter[Reason](), False
+        screen, wake = self.screen, False
+        refused: dict[Reason, int] = {}
         for key, payload in samples:
             verdict = ANY if screen is None else screen.screen(key, payload)
-            if isinstance(verdict, Reason):
-                refused[verdict] += 1
+            if type(verdict) is Reason:
+                refused[verdict] = refused.get(verdict, 0) + 1
                 continue
             self.inbox.put(verdict, key, payload)
             wake = wake or not key.startswith(self.quiet)

@@ -2,43 +2,49 @@
 
 from __future__ import annotations
 
+import pytest
+
 from swarmd.replays import KEEP_STEPS, PER_SENDER_STEP, Copies
 
 COMMIT, DECIDE = "commit", "decide"
 
 
 def test_a_first_copy_is_never_a_replay_even_late() -> None:
-    copies = Copies(max_retries=2)
+    copies = Copies()
     assert not copies.is_replay(b"env", COMMIT, current_step=5)  # never taken in: stale
 
 
 def test_a_second_copy_of_a_commit_is_a_replay() -> None:
-    copies = Copies(max_retries=2)
+    copies = Copies()
     copies.note(b"env", step=3, sender=1)
     assert copies.is_replay(b"env", COMMIT, current_step=3)
     assert not copies.is_replay(b"other", COMMIT, current_step=3)
 
 
-def test_a_decide_may_come_max_retries_plus_two_times_then_it_is_a_replay() -> None:
-    copies = Copies(max_retries=2)
-    copies.note(b"decide", step=3, sender=1)
-    # Taken in once; the sender may publish it 4 times in all (held, then 3 answers).
-    assert [copies.is_replay(b"decide", DECIDE, current_step=4) for _ in range(4)] == [
-        False,
-        False,
-        False,
-        True,
-    ]
+@pytest.mark.parametrize("phase", [DECIDE, "reveal"])
+def test_copies_of_what_honest_drones_resend_are_duplicates_while_recent(phase: str) -> None:
+    copies = Copies()
+    copies.note(b"env", step=3, sender=1)
+    # Answers to abstainers and to asks: byte-identical, as often as peers ask.
+    assert not any(copies.is_replay(b"env", phase, current_step=s) for s in (3, 3, 4, 4))
+    assert copies.is_replay(b"env", phase, current_step=5)  # nobody resends that old
+
+
+@pytest.mark.parametrize("phase", ["withdraw", "abstain"])
+def test_what_an_honest_drone_sends_once_is_a_replay_the_second_time(phase: str) -> None:
+    copies = Copies()
+    copies.note(b"env", step=3, sender=1)
+    assert copies.is_replay(b"env", phase, current_step=3)
 
 
 def test_any_copy_older_than_the_step_just_left_is_a_replay() -> None:
-    copies = Copies(max_retries=2)
+    copies = Copies()
     copies.note(b"decide", step=3, sender=1)
     assert copies.is_replay(b"decide", DECIDE, current_step=5)
 
 
 def test_notes_are_bounded_per_sender_and_step_and_forgotten_with_old_steps() -> None:
-    copies = Copies(max_retries=2)
+    copies = Copies()
     for i in range(PER_SENDER_STEP + 10):
         copies.note(i.to_bytes(4), step=0, sender=1)
     copies.note(b"another sender", step=0, sender=2)
