@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import time
 from pathlib import Path
 
-from launcher.planning.plan import PlanRequest, plan_mission, write_mission
+from launcher.planning.output import check_out_dir, write_mission
+from launcher.planning.plan import PlanRequest, plan_mission
+from swarmd.codec_fields import MAX_DRONES
 from swarmd.config import comma_floats
 from swarmd.errors import ConfigError
 from swarmd.geodesy import geodetic_to_enu
@@ -56,10 +59,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     request = request_from_args(args)
-    if (args.out / "manifest.json").exists() and not args.force:
-        raise ConfigError(f"{args.out} already holds a mission; pass --force to overwrite it")
-    planned = plan_mission(request)
-    write_mission(args.out, planned)
+    existed = args.out.exists()
+    try:
+        check_out_dir(args.out, force=args.force)  # before the planning work, not after
+        planned = plan_mission(request)
+        write_mission(args.out, planned)  # all or nothing (launcher.planning.output)
+    except BaseException:
+        if not existed:
+            with contextlib.suppress(OSError):
+                args.out.rmdir()  # the empty directory the checks made, and only that
+        raise
     m = planned.manifest
     print(
         f"planned mission {m.mission_id}: n={m.drones} d={m.dim} K={m.waypoints} "
@@ -70,6 +79,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def request_from_args(args: argparse.Namespace) -> PlanRequest:
+    if not args.dim + 1 <= args.drones <= MAX_DRONES:  # the wire format's roster cap
+        raise ConfigError(
+            f"--drones must be in [{args.dim + 1}, {MAX_DRONES}] (at most {MAX_DRONES}: "
+            f"the message format numbers drones in one byte), got {args.drones}"
+        )
     origin = Origin(*comma_floats("--origin", args.origin, 3))
     path = _read_path(args.path, args.dim, origin) if args.path else None
     launch = comma_floats("--launch", args.launch, args.dim) if args.launch else None

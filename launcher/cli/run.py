@@ -47,9 +47,11 @@ from adversary.behaviours import BEHAVIOURS
 from adversary.emitter import load_emitters
 from adversary.outsider_schedule import load_outsiders
 from launcher.cli import run_vehicle
+from launcher.mission_dir import check_writable, load_mission_dir
 from launcher.results import plot
 from launcher.results.logs import DroneLog, LogTail
 from launcher.results.report import print_table, summarize, track_summary
+from launcher.results.save import EXIT_NOT_SAVED, ResultsNotSavedError, save_results
 from launcher.runner.fault_actions import LocalFaults
 from launcher.runner.faults import Scheduler, load_schedule, swarm_progress
 from launcher.runner.local import Child, Interrupted, Supervisor, Swarm, SwarmSpec
@@ -60,7 +62,7 @@ from launcher.runner.view import ProgressView
 from swarmd.config import to_mapping, write_json_atomic
 from swarmd.core.messages import DroneId
 from swarmd.errors import ConfigError
-from swarmd.mission import Manifest, Truth, load_manifest, load_truth
+from swarmd.mission import Manifest, Truth
 
 POLL_S = 0.2
 DEADLINE_MARGIN_S = 30.0
@@ -150,8 +152,8 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         math.isfinite(args.start_wait) and args.start_wait >= 0
     ):
         raise ConfigError(f"--start-wait must be a non-negative number, got {args.start_wait}")
-    if args.timeout is not None and not args.timeout > 0:
-        raise ConfigError(f"--timeout must be positive, got {args.timeout}")
+    if args.timeout is not None and not 0 < args.timeout < math.inf:  # NaN too
+        raise ConfigError(f"--timeout must be a positive number of seconds, got {args.timeout}")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise ConfigError(f"--zenoh-config {args.zenoh_config}: no such file")
     # `swarm deploy compose` builds its spec here too, and offers no deliberate loss.
@@ -264,21 +266,27 @@ def _finish(
     results = args.mission / "results"
     lost = frozenset(DroneId(d) for d in summary["lost"])
     liars = frozenset(DroneId(d) for d in summary["liars"])
-    picture = plot.render(
-        plot.from_logs(manifest, truth, watch.logs, liars=liars, lost=lost),
-        results / "mission.png",
-    )
-    summary["plot"] = str(picture)
     tracks = {str(int(d)): [_rounded(t, *p) for t, p in log.track] for d, log in watch.logs.items()}
-    write_json_atomic(results / "tracks.json", tracks)
-    write_json_atomic(results / "summary.json", summary)
+    drawing = plot.from_logs(manifest, truth, watch.logs, liars=liars, lost=lost)
+    try:
+        picture = save_results(
+            results,
+            summary,
+            lambda path: plot.render(drawing, path),
+            data={"tracks.json": tracks},
+            command="swarm run",
+        )
+    except ResultsNotSavedError as err:
+        print_table(summary, Console())
+        print(f"swarm run: error: {err}", file=sys.stderr)
+        return EXIT_NOT_SAVED
     if args.json:
         json.dump(summary, sys.stdout, indent=1)
         print()
     else:
         print_table(summary, Console())
         print(f"summary: {results / 'summary.json'}")
-        print(f"plot:    {picture}")
+        print(f"plot:    {picture or '(none)'}")
         print(f"logs:    {watch.spec.log_dir}")
     return 0 if summary["success"] else 1
 
@@ -288,9 +296,8 @@ def run_summary(manifest: Manifest, truth: Truth, watch: Watch, wall_s: float) -
     assert watch.swarm is not None
     records, rejections = [], Counter[str]()
     for drone, child in sorted(watch.swarm.drones.items()):
-        log = watch.tails[drone].log
+        log = own_log(watch.tails[drone].log, drone, manifest.mission_id)
         lost = _lost(child, log, frozen=drone in watch.frozen)
-        log.drone = drone  # a log that never got its first line still names its drone
         records.append(log.record(liar=drone in watch.spec.zombies, lost=lost))
         rejections.update(log.rejections)
     extra = {
@@ -316,6 +323,18 @@ def run_summary(manifest: Manifest, truth: Truth, watch: Watch, wall_s: float) -
         summary["success"] = False
         summary["outcome"] = "aborted" if watch.ended == "exited" else watch.ended
     return summary
+
+
+def own_log(log: DroneLog, drone: DroneId, mission_id: str) -> DroneLog:
+    """`log`, if it is drone `drone`'s log of this mission and that drone started; else
+    an empty log of `drone` (it never flew, so it never finished). A process that ran
+    with another drone's clue, or another mission's, must not count for this slot."""
+    named_other = log.drone is not None and log.drone != drone
+    other_mission = log.mission_id is not None and log.mission_id != mission_id
+    if named_other or other_mission or (log.finished and not log.started):
+        return DroneLog(drone=drone, path=log.path)
+    log.drone = drone  # a log that never got its first line still names its drone
+    return log
 
 
 def _lost(child: Child, log: DroneLog, *, frozen: bool) -> bool:
@@ -372,31 +391,32 @@ def _deadline_s(args: argparse.Namespace, manifest: Manifest, spec: SwarmSpec) -
 
 
 def _load(directory: Path) -> tuple[Manifest, Truth]:
-    if not (directory / "manifest.json").is_file():
-        raise ConfigError(f"{directory}: no manifest.json (run `swarm plan --out {directory}`)")
-    manifest = load_manifest(directory / "manifest.json")
-    for i in range(manifest.drones):
-        if not (directory / "clues" / f"drone-{i}.json").is_file():
-            raise ConfigError(f"{directory}: clues/drone-{i}.json is missing")
-    return manifest, load_truth(directory / "truth.json", manifest)
+    """The mission, every clue checked (`launcher.mission_dir`): a bad file is refused
+    (exit 2) before anything starts."""
+    mission = load_mission_dir(directory)
+    return mission.manifest, mission.truth
 
 
 def _fresh_results(log_dir: Path) -> None:
     """Remove a previous run's results: logs are appended to, and a stale summary or
     process list must never be mistaken for this run's."""
-    log_dir.mkdir(parents=True, exist_ok=True)
-    for old in log_dir.iterdir():
-        if old.suffix in (".jsonl", ".out"):
-            old.unlink()
-    for name in STALE_RESULTS:
-        (log_dir.parent / name).unlink(missing_ok=True)
+    check_writable(log_dir, "results directory")  # exit 2 now, not a lost run later
+    try:
+        for old in log_dir.iterdir():
+            if old.suffix in (".jsonl", ".out"):
+                old.unlink()
+        for name in STALE_RESULTS:
+            (log_dir.parent / name).unlink(missing_ok=True)
+    except OSError as err:
+        raise ConfigError(f"results directory {log_dir}: {err.strerror or err}") from None
 
 
 def _write_processes(mission: Path, children: list[Child]) -> None:
-    write_json_atomic(
-        mission / "results" / "processes.json",
-        [{**_process(c, None), "argv": c.argv} for c in children],
-    )
+    path = mission / "results" / "processes.json"
+    try:
+        write_json_atomic(path, [{**_process(c, None), "argv": c.argv} for c in children])
+    except OSError as err:  # a full disk: stop the run (exit 1) rather than fly blind
+        raise ResultsNotSavedError(f"cannot write {path}: {err.strerror or err}") from None
 
 
 @contextmanager

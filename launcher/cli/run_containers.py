@@ -33,6 +33,7 @@ from launcher.deploy.image import ImageReport, ensure_image
 from launcher.results import plot
 from launcher.results.logs import DroneLog, LogTail
 from launcher.results.report import print_table, summarize
+from launcher.results.save import EXIT_NOT_SAVED, ResultsNotSavedError, save_results
 from launcher.runner import compose
 from launcher.runner.containers import Container, ContainerSwarm, project_name
 from launcher.runner.fault_actions import ContainerFaults
@@ -219,19 +220,22 @@ def _finish(
     results = args.mission / "results"
     lost = frozenset(DroneId(d) for d in summary["lost"])
     liars = frozenset(DroneId(d) for d in summary["liars"])
-    picture = plot.render(
-        plot.from_logs(manifest, truth, watch.logs, liars=liars, lost=lost),
-        results / "mission.png",
-    )
-    summary["plot"] = str(picture)
-    write_json_atomic(results / "summary.json", summary)
+    drawing = plot.from_logs(manifest, truth, watch.logs, liars=liars, lost=lost)
+    try:
+        picture = save_results(
+            results, summary, lambda path: plot.render(drawing, path), command="swarm run"
+        )
+    except ResultsNotSavedError as err:
+        print_table(summary, Console())
+        print(f"swarm run: error: {err}", file=sys.stderr)
+        return EXIT_NOT_SAVED
     if args.json:
         json.dump(summary, sys.stdout, indent=1)
         print()
     else:
         print_table(summary, Console())
         print(f"summary: {results / 'summary.json'}")
-        print(f"plot:    {picture}")
+        print(f"plot:    {picture or '(none)'}")
         print(f"logs:    {watch.spec.log_dir}")
     if watch.swarm.leftovers:
         left = ", ".join(watch.swarm.leftovers)
@@ -248,9 +252,8 @@ def container_summary(
     assert swarm is not None
     records, rejections = [], Counter[str]()
     for drone, container in sorted(swarm.drones.items()):
-        log = watch.tails[drone].log
+        log = run_cli.own_log(watch.tails[drone].log, drone, manifest.mission_id)
         lost = _lost(container, log, frozen=drone in watch.frozen)
-        log.drone = drone
         records.append(log.record(liar=drone in watch.spec.zombies, lost=lost))
         rejections.update(log.rejections)
     config = {**run_cli._config(watch.spec), "runner": "containers", "image": image.tag}

@@ -4,8 +4,15 @@ Every child is a fresh interpreter (`sys.executable -m ...`), never a fork: a Ze
 session must not cross a fork. Each starts in its own session
 (`start_new_session=True`), so a terminal's Ctrl-C reaches only the launcher, and
 the launcher signals each child's whole process group itself. On Linux each child
-also asks the kernel for SIGTERM if the launcher dies (PR_SET_PDEATHSIG), so even a
-`kill -9` of the launcher leaves no orphan behind.
+also asks the kernel, between fork and exec, for SIGKILL when the launcher dies
+(PR_SET_PDEATHSIG), so even a `kill -9` of the launcher leaves no orphan behind. It
+is SIGKILL, not SIGTERM, because a stopped (SIGSTOPped) child never acts on SIGTERM
+and would stay stopped for good; a drone's graceful exit is the launcher's own
+SIGTERM (`Supervisor.stop`), and an autopilot left by a dead launcher falls back on
+its own failsafe. The signal fires when the *thread* that forked the child exits, so
+children are spawned from the launcher's one thread only; and a child whose parent
+died before the request took hold (it would then be re-parented, and never told)
+kills itself at once.
 
 `Supervisor` is a context manager: however its block ends (normal exit, exception,
 Ctrl-C, SIGTERM turned into `Interrupted`), every child still running gets SIGTERM
@@ -102,11 +109,15 @@ _LIBC = ctypes.CDLL(None) if sys.platform == "linux" else None
 
 
 def _child_setup(nice: int) -> Callable[[], None]:
-    """What a child runs between fork and exec: die with the launcher, lower its priority."""
+    """What a child runs between fork and exec: die with the launcher (SIGKILL, which a
+    stopped process cannot ignore), lower its priority."""
+    launcher = os.getpid()  # read in the parent, before the fork
 
     def setup() -> None:
         if _LIBC is not None:
-            _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+            _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+            if os.getppid() != launcher:  # the launcher died before the request held
+                os.kill(os.getpid(), signal.SIGKILL)
         if nice:
             os.nice(nice)
 
