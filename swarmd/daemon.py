@@ -58,6 +58,7 @@ from swarmd.eventlog import EventLog
 from swarmd.hooks import HookOutput, OutgoingHook, Post, WakeAfter
 from swarmd.intake import DeliberateLoss, Intake
 from swarmd.mission import Clue, Manifest, protocol_params
+from swarmd.replays import Copies
 from swarmd.transport import keys
 from swarmd.transport.base import Bus
 from swarmd.vehicle import rf
@@ -157,6 +158,7 @@ class Daemon:
             self.macs,
             hooked=outgoing is not None,
             test_drop=self.config.test_drop,
+            copies=Copies(),
         )
         self._created_wall = clock()
         self.t0: float | None = None
@@ -252,16 +254,37 @@ class Daemon:
 
     @property
     def rejections(self) -> Counter[Reason]:
-        """Refused input by reason: the core's count plus what the intake dropped."""
+        """Refused input by reason: the core's count plus what the intake dropped, and
+        what authenticated senders' own queues had no room for (not `outsiders`)."""
         counts = self.node.rejections.copy()
         by_intake = (
             (Reason.STALE_STEP, self.intake.stale_dropped),
             (Reason.TEST_DROPPED, self.intake.test_dropped),
+            (Reason.QUEUE_FULL, self._queue_full(insiders=True)),
         )
         for reason, count in by_intake:
             if count:
                 counts[reason] += count
         return counts
+
+    @property
+    def outsiders(self) -> Counter[Reason]:
+        """What was refused before its sender was authenticated, by reason: the bus's
+        screen (`swarmd.screen`), the intake (frames no tag vouched for, replays), and
+        the queues of RF and other keys that overflowed (docs/security.md §4). RF
+        samples that do not decode or are not authorised stay `bad_rf` in `rejections`."""
+        counts = Counter(getattr(self.bus, "outsiders", {}))
+        counts.update(self.intake.outsiders)
+        full = self._queue_full(insiders=False)
+        if full:
+            counts[Reason.QUEUE_FULL] += full
+        return counts
+
+    def _queue_full(self, *, insiders: bool) -> int:
+        """Samples the bus's queues dropped: those of roster members' own (screened,
+        so authenticated) queues, or of the rest (RF, other keys)."""
+        dropped: Counter[str] = Counter(getattr(self.bus, "dropped", {}))
+        return sum(n for source, n in dropped.items() if source.isdecimal() is insiders)
 
     def mission_time(self, wall: float) -> float:
         """Mission seconds at wall-clock reading `wall` (0 until the mission starts).
@@ -322,6 +345,7 @@ class Daemon:
             reason=status.reason,
             rejections=dict(sorted(self.rejections.items())),
             queue_overflow=int(getattr(self.bus, "overflow", 0)),
+            outsiders=dict(sorted(self.outsiders.items())),
         )
         self.log.write(record, self.mission_time(self.clock()))
 

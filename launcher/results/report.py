@@ -12,7 +12,7 @@ import itertools
 import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,9 @@ class DroneRecord:
     aborted: ev.Aborted | None
     finished: bool
     lost: bool = False  # left the swarm (captured, destroyed): neither honest nor liar
+    # What it refused before the sender was authenticated, and replays, by reason
+    # (docs/security.md §4): counted apart from insiders' rejections.
+    outsiders: Mapping[str, int] = field(default_factory=dict)
 
 
 def summarize(
@@ -49,9 +52,12 @@ def summarize(
     records: list[DroneRecord],
     rejections: Counter[str],
     extra: dict[str, Any],
+    *,
+    outsiders: Mapping[str, int] | None = None,
 ) -> dict[str, Any]:
     """The summary.json document. `success`: every honest drone finished and every
-    honest decision lies within the manifest's error bound."""
+    honest decision lies within the manifest's error bound. `outsiders`: what the
+    drones refused from outsiders (default: the records' own counts, summed)."""
     honest = [r for r in records if not r.liar and not r.lost]
     steps = [_step(s, manifest, truth, honest) for s in range(manifest.waypoints)]
     wrong = sum(step["wrong_decisions"] for step in steps)
@@ -75,8 +81,16 @@ def summarize(
         "aborted_at_steps": aborted,
         "steps": steps,
         "rejections": dict(sorted(rejections.items())),
+        "outsiders": _outsiders(records) if outsiders is None else dict(sorted(outsiders.items())),
         **extra,
     }
+
+
+def _outsiders(records: list[DroneRecord]) -> dict[str, int]:
+    total: Counter[str] = Counter()
+    for record in records:
+        total.update(record.outsiders)
+    return dict(sorted(total.items()))
 
 
 def sim_summary(outcome: SimOutcome, config: SimConfig, wall_s: float) -> dict[str, Any]:
@@ -108,7 +122,14 @@ def sim_summary(outcome: SimOutcome, config: SimConfig, wall_s: float) -> dict[s
         "sim_time_s": outcome.end_time_s,
         "wall_time_s": wall_s,
     }
-    return summarize(outcome.manifest, outcome.truth, records, outcome.rejections, extra)
+    return summarize(
+        outcome.manifest,
+        outcome.truth,
+        records,
+        outcome.rejections,
+        extra,
+        outsiders=outcome.outsiders,
+    )
 
 
 def track_summary(
@@ -205,6 +226,9 @@ def print_table(summary: dict[str, Any], console: Console) -> None:
     if routine:
         console.print(f"dropped as late or repeated (normal traffic): {_counts(routine)}")
     console.print(f"refused messages: {_counts(refused) or 'none'}")
+    outsiders: dict[str, int] = summary.get("outsiders", {})
+    if outsiders:
+        console.print(f"refused from outsiders (unauthenticated, replays): {_counts(outsiders)}")
     verdict = (
         "[green]SUCCESS[/]" if summary["success"] else f"[red]FAILED ({summary['outcome']})[/]"
     )

@@ -100,6 +100,7 @@ class SimOutcome:
     messages_lost: int
     aimed_lies: int
     departed: frozenset[DroneId] = frozenset()
+    outsiders: Counter[str] = field(default_factory=Counter)  # unauthenticated, replays
 
 
 @dataclass
@@ -285,8 +286,10 @@ class Simulation:
 
     def _outcome(self) -> SimOutcome:
         total: Counter[str] = Counter()
+        outsiders: Counter[str] = Counter()
         for daemon in self.daemons.values():
             total.update(daemon.rejections)
+            outsiders.update(daemon.outsiders)
         return SimOutcome(
             manifest=self.manifest,
             truth=self.truth,
@@ -298,6 +301,7 @@ class Simulation:
             messages_lost=self.network.lost,
             aimed_lies=self.coalition.aimed if self.liars else 0,
             departed=frozenset(self.network.departed),
+            outsiders=outsiders,
         )
 
 

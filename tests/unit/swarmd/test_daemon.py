@@ -331,7 +331,7 @@ def test_garbage_and_bad_rf_are_counted_by_reason_and_rf_reaches_the_vehicle(
     done = fly(daemons, network.clock)
     assert {s.code for s in done.values()} == {1}  # everyone jammed: nobody can report
     [exit_] = events(log_dir, 0, "exit")
-    assert exit_["rejections"]["malformed"] == 1 and exit_["rejections"]["bad_rf"] == 1
+    assert exit_["outsiders"]["malformed"] == 1 and exit_["rejections"]["bad_rf"] == 1
     assert events(log_dir, 0, "withdrew")[0]["reason"] == "no_fix"
     assert events(log_dir, 0, "aborted")
 
@@ -348,7 +348,7 @@ def test_frames_for_a_finished_step_are_dropped_by_key_but_evidence_and_its_deci
         network.clock.now += max(min(d.wait_s() for d in daemons), 1e-3)
     assert daemons[0].node.phase is NodePhase.FLY
     garbage = b"\xc1 not msgpack"
-    before = daemons[0].rejections
+    before, before_out = daemons[0].rejections, daemons[0].outsiders
     for phase in (
         MessageKind.COMMIT,
         MessageKind.DECIDE,
@@ -363,13 +363,15 @@ def test_frames_for_a_finished_step_are_dropped_by_key_but_evidence_and_its_deci
     # since a proof excludes whatever the step it was proved in, and so is the
     # abstention, which asks for the Decide the drone holds back. The peer's Decide is
     # held while the drone flies: it can only expose an equivocation now, not move anyone.
-    assert new[Reason.STALE_STEP] == 1 and new[Reason.MALFORMED] == 2
+    # Garbage is nobody's: it is counted with the outsiders, not the insiders.
+    assert new[Reason.STALE_STEP] == 1 and Reason.MALFORMED not in new
+    assert (daemons[0].outsiders - before_out)[Reason.MALFORMED] == 2
     while daemons[0].node.phase is NodePhase.FLY:
         for d in daemons:
             d.turn()
         network.clock.now += max(min(d.wait_s() for d in daemons), 1e-3)
     # At its next point it is decoded (and refused) before the drone commits.
-    assert (daemons[0].rejections - before)["malformed"] == 3
+    assert (daemons[0].outsiders - before_out)["malformed"] == 3
     assert daemons[0].node.phase is NodePhase.MEASURE
     assert set(fly(daemons, network.clock).values()) == {ExitStatus(0, "finished")}
 
@@ -429,7 +431,8 @@ def test_a_signed_envelope_needs_its_senders_tag_and_a_bad_quote_is_not_publishe
     assert set(done.values()) == {ExitStatus(0, "finished")}
     for i in range(5):
         [exit_] = events(log_dir, i, "exit")
-        assert exit_["rejections"].get("bad_mac") == 1, i
+        assert exit_["outsiders"].get("bad_mac") == 1, i
+        assert "bad_mac" not in exit_["rejections"]
         assert "evidence" not in exit_["rejections"]
     [withheld] = events(log_dir, 0, "evidence_withheld")
     assert withheld["accused"] == 1 and withheld["reason"] == "bad_signature"
