@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import sys
 import time
 import traceback
@@ -101,6 +102,8 @@ def main(args: argparse.Namespace) -> int:
     """Run one outsider from its parsed flags; the exit code (see the module doc)."""
     attack = attack_of(args)
     _check_mode_flags(args)
+    if args.stats is not None and not _writable_dir(args.stats.parent):
+        raise ConfigError(f"--stats {args.stats}: its directory is missing or not writable")
     if not args.manifest.is_file():
         raise ConfigError(f"--manifest {args.manifest}: no such file")
     manifest = load_manifest(args.manifest)
@@ -145,6 +148,10 @@ _MODE_FLAGS = (
     ("--out", "out", "sniff"),
     ("--victim", "victim", "impersonate"),
 )
+
+
+def _writable_dir(path: Path) -> bool:
+    return path.is_dir() and os.access(path, os.W_OK)
 
 
 def _check_mode_flags(args: argparse.Namespace) -> None:

@@ -117,6 +117,7 @@ def test_reports_say_when_an_outsider_left_no_stats(tmp_path: Path) -> None:
         (["outsider", "flood", "--manifest", "m", "--victim", "1"], "for impersonate only"),
         (["outsider", "sniff", "--manifest", "m", "--stolen-clue", "c"], "for forge only"),
         (["outsider", "forge", "--manifest", "m", "--out", "o"], "for sniff only"),
+        (["outsider", "forge", "--manifest", "m", "--stats", "/no/dir/s.json"], "not writable"),
     ],
 )
 def test_bad_flags_exit_2_with_one_line(
