@@ -5,8 +5,8 @@
                            [every `swarmd` flag: --zenoh-connect, --log, --time-scale, ...]
     swarm-adversary emitter --manifest DIR/manifest.json --kind jam|spoof --id NAME
                             --pos E,N[,U] --range M [--drift DE,DN[,DU] --max M]
-                            [--for S] [--period S] [--zenoh-connect ENDPOINT ...]
-                            [--tls DIR]
+                            [--for S] [--period S] [--credential FILE]
+                            [--zenoh-connect ENDPOINT ...] [--tls DIR]
     swarm-adversary outsider sniff|replay|forge|garbage|flood|impersonate|rf
                              --manifest DIR/manifest.json [--for S] [--rate HZ]
                              [--start-after S] [--stats FILE] [--out FILE] [--stolen-clue FILE]
@@ -18,9 +18,12 @@ with its real clue and key, whose outgoing messages pass through a lying behavio
 run (this one included); they agree on their lie over Zenoh. Exit codes are the
 daemon's: 0 finished, 1 aborted, 2 bad usage or input, 128 + N after signal N.
 
-`emitter` is a GNSS jammer or spoofer (`adversary.emitter`): an outsider with no key,
-acting on the drones' receivers through the simulated RF environment. It switches
-itself off before it exits: 0 after `--for` seconds, 128 + N after signal N.
+`emitter` is a GNSS jammer or spoofer (`adversary.emitter`): no drone key, acting on
+the drones' receivers through the simulated RF environment. Drones let it act only
+with `--credential FILE`, the authorisation `swarm run` issues for each emitter it
+launches (`swarmd.rfauth`); without one it is what an outsider can start, and is
+refused. It switches itself off before it exits: 0 after `--for` seconds, 128 + N
+after signal N.
 Under `--tls DIR` it presents DIR/emitter-<id>.pem, which the router's ACL lets put
 on its own RF key alone. A zombie's `--tls` is swarmd's: the drone's own certificate.
 
@@ -44,7 +47,7 @@ import numpy as np
 import swarmd.without_openssl  # noqa: F401 - before numpy.random imports hashlib
 from adversary import outsider
 from adversary.behaviours import BEHAVIOURS, Coalition
-from adversary.emitter import broadcast, check_emitter
+from adversary.emitter import broadcast, check_emitter, forged_credential
 from adversary.zombie import ZombieHook
 from swarmd import cli as swarmd_cli
 from swarmd.config import comma_floats
@@ -52,6 +55,8 @@ from swarmd.core.messages import DroneId
 from swarmd.daemon import EXIT_CRASHED
 from swarmd.errors import ConfigError, SwarmError
 from swarmd.mission import Clue, Manifest, load_clue, load_manifest, protocol_params
+from swarmd.rfauth import Credential, load_credential
+from swarmd.rfenv import EMITTER_TTL_S
 from swarmd.transport import keys, tls
 from swarmd.transport.zenoh_bus import publisher_session, zenoh_config
 from swarmd.vehicle import rf
@@ -95,6 +100,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     emitter.add_argument("--for", dest="duration_s", type=float, help="wall s, then off")
     emitter.add_argument("--period", type=float, default=0.25, help="wall s between repeats")
+    emitter.add_argument(
+        "--credential",
+        type=Path,
+        metavar="FILE",
+        help="the launcher's authorisation and this emitter's key (without: self-signed,"
+        " which drones refuse)",
+    )
     emitter.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
     emitter.add_argument("--mode", choices=("client", "peer"), default="client")
     emitter.add_argument("--no-multicast", action="store_true")
@@ -164,6 +176,8 @@ def run_emitter(args: argparse.Namespace) -> int:
     for flag, value in (("--period", args.period), ("--for", args.duration_s)):
         if value is not None and not (math.isfinite(value) and value > 0):
             raise ConfigError(f"{flag} must be a positive number of seconds, got {value}")
+    if args.period > EMITTER_TTL_S / 3:  # drones switch off an emitter not heard for the TTL
+        raise ConfigError(f"--period must be at most {EMITTER_TTL_S / 3:g} s, got {args.period}")
     if not args.manifest.is_file():
         raise ConfigError(f"--manifest {args.manifest}: no such file")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
@@ -182,6 +196,7 @@ def run_emitter(args: argparse.Namespace) -> int:
         ),
         manifest,
     )
+    credential = _emitter_credential(args.credential, manifest.mission_id, emitter)
     config = zenoh_config(
         args.mode,
         connect=args.zenoh_connect,
@@ -195,11 +210,26 @@ def run_emitter(args: argparse.Namespace) -> int:
             put,
             keys.gnss_emitter(manifest.mission_id, emitter.emitter_id),
             emitter,
+            credential=credential,
             period_s=args.period,
             duration_s=args.duration_s,
             should_stop=lambda: bool(signals),
         )
     return 128 + signals[0] if signals else 0
+
+
+def _emitter_credential(path: Path | None, mission_id: str, emitter: rf.Emitter) -> Credential:
+    """The emitter's credential; without one, a self-signed one (an outsider's)."""
+    if path is None:
+        print(
+            "swarm-adversary: warning: no --credential: the authorisation is self-signed and"
+            " drones refuse it",
+            file=sys.stderr,
+        )
+        return forged_credential(mission_id, emitter)
+    if not path.is_file():
+        raise ConfigError(f"--credential {path}: no such file")
+    return load_credential(path, mission_id, emitter.emitter_id)
 
 
 def _emitter_tls(tls_dir: Path | None, emitter_id: str, mission_id: str) -> tls.TLSFiles | None:

@@ -58,10 +58,10 @@ from swarmd.eventlog import EventLog
 from swarmd.hooks import HookOutput, OutgoingHook, Post, WakeAfter
 from swarmd.intake import DeliberateLoss, Intake
 from swarmd.mission import Clue, Manifest, protocol_params
+from swarmd.rfenv import RFEnvironment
 from swarmd.replays import Copies
 from swarmd.transport import keys
 from swarmd.transport.base import Bus
-from swarmd.vehicle import rf
 from swarmd.vehicle.autopilot import AutopilotVehicle
 from swarmd.vehicle.base import Vehicle
 
@@ -133,6 +133,7 @@ class Daemon:
         on_action: Callable[[ev.Action, float], None] | None = None,
         on_telemetry: Callable[[float], None] | None = None,
         disclosure: PositionDisclosure | None = None,
+        rf_env: RFEnvironment | None = None,
     ) -> None:
         self.manifest, self.bus, self.vehicle, self.log = manifest, bus, vehicle, log
         self.config = config or DaemonConfig()
@@ -148,6 +149,8 @@ class Daemon:
         self.roster = self.node.params.roster
         # What telemetry (and the GCS, which shares it) may show: nothing ahead of a Reveal.
         self.disclosure = disclosure or PositionDisclosure(vehicle, manifest.waypoints)
+        # Only emitters the launcher authorised act on the vehicle (swarmd.rfenv).
+        self.rf = rf_env or RFEnvironment.pinned(self.mission, clue.authority_key)
         # Checked once: a runtime Protocol check costs a look-up per member, every turn.
         self._autopilot = vehicle if isinstance(vehicle, AutopilotVehicle) else None
         self._ap_reading: tuple[float, float] | None = None  # (wall, autopilot s)
@@ -363,11 +366,14 @@ class Daemon:
         the vehicle, the frames in one `Node.handle_all`, then the deferred Decides."""
         drain = self.intake.sort(samples, self.node.step)
         events: list[ev.Event] = []
+        for off in self.rf.expire():
+            self.vehicle.sense_rf(off, now)
         for payload in drain.rf:
-            try:
-                self.vehicle.sense_rf(rf.decode(payload), now)
-            except rf.RFFormatError:
+            emitter = self.rf.admit(payload)
+            if emitter is None:
                 events.append(ev.Rejected(now, Reason.BAD_RF))
+            else:
+                self.vehicle.sense_rf(emitter, now)
         observe = None if self.outgoing is None else self.outgoing.observe
         if observe is not None:
             for key, payload in drain.other:

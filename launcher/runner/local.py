@@ -42,7 +42,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING
 
-from adversary.emitter import emitter_flags
+from adversary.emitter import emitter_flags, issue_credential
 from adversary.outsider_schedule import Attack
 from launcher.runner.outsiders import clear_stale, outsider_argv
 from swarmd.core.messages import DroneId
@@ -252,10 +252,15 @@ class Swarm:
         self.router_port: int | None = None
         self.drones: dict[DroneId, Child] = {}
         self.peer_ports: list[int] = []
+        self.credentials: dict[str, Path] = {}  # emitter id -> its credential file
 
     def start(self) -> None:
         """Start the router and wait until it listens, then every drone and zombie, then
         the emitters (which repeat their state, so drones that join later still hear it)."""
+        # Authorised before anything starts: a missing authority is refused up front.
+        self.credentials = {
+            e.emitter_id: issue_credential(self.spec.manifest_path, e) for e in self.spec.emitters
+        }
         if self.spec.topology == "router":
             self.router_port = free_ports(1)[0]
             self.router = self._start_router()
@@ -329,6 +334,7 @@ class Swarm:
         s = self.spec
         argv = [s.python, "-m", "adversary.cli", "emitter", "--manifest", str(s.manifest_path)]
         argv += [*emitter_flags(emitter), "--no-multicast", *self._transport_flags(None)]
+        argv += ["--credential", str(self.credentials[emitter.emitter_id])]
         if s.zenoh_config is not None:
             argv += ["--zenoh-config", str(s.zenoh_config)]
         name = f"emitter-{emitter.emitter_id}"

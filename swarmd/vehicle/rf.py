@@ -1,37 +1,53 @@
-"""The simulated RF environment: GNSS jammers and spoofers as small msgpack maps.
+"""The simulated RF environment: GNSS jammers and spoofers as small signed msgpack maps.
 
-An emitter process publishes one `Emitter` on `keys.gnss_emitter(mission, id)` whenever
-it changes (and may repeat it); every drone's vehicle reads them all from
+An emitter process publishes one message on `keys.gnss_emitter(mission, id)` every
+fraction of a second (a refresh: an emitter not heard for `swarmd.rfenv.EMITTER_TTL_S`
+is switched off by every drone); every drone reads them all from
 `keys.all_gnss_emitters(mission)`. The wire form is one msgpack map::
 
-    {"v": 1, "id": "jam-1", "kind": "jam" | "spoof", "pos": [e, n(, u)],
-     "range": 300.0, "on": true, "drift": [de, dn(, du)], "max": 500.0}
+    {"v": 2, "id": "jam-1", "kind": "jam" | "spoof", "pos": [e, n(, u)],
+     "range": 300.0, "on": true, "drift": [de, dn(, du)], "max": 500.0,
+     "t": 1766190000.25, "auth": <bytes>, "sig": <64 bytes>}
 
 - `pos` (ENU metres) and `range` (metres): a drone whose true position is within
-  `range` of `pos` is affected.
-- `on`: false switches the emitter off (the vehicle forgets it). An emitter stays in
-  effect until then: there is no expiry, so a crashed emitter process leaves its effect.
+  `range` of `pos` is affected. No range may exceed MAX_RANGE_M (see below).
+- `on`: false switches the emitter off (the vehicle forgets it).
 - spoof only: `drift` is the velocity (ENU metres per mission second) at which the
   spoofed position runs away from the truth once a drone is captured, and `max`
   caps the offset (metres; 0: no cap). A jammer sends `drift: []` and `max: 0`.
+- `t`: when it was sent (Unix seconds), so a copy replayed later is refused.
+- `auth`: the launcher's authorisation of this emitter (`swarmd.rfauth`), signed by
+  the mission authority: its id, kind, public key, range ceiling and expiry.
+- `sig`: the emitter's Ed25519 signature, under the key `auth` names, of `signed`.
 
-`decode` is strict (exact keys, types, finite numbers) and raises `RFFormatError`, a
-ValueError, for anything else: the RF topic is open to anyone on the bus.
+Only emitters the mission launched may act: `swarmd.rfenv` checks all of this
+against the authority key each drone's clue pins. `decode` is strict (exact keys,
+types, finite numbers) and raises `RFFormatError`, a ValueError, for anything else:
+the RF topic is open to anyone on the bus.
+
+MAX_RANGE_M, the physical ceiling: a handheld ("personal privacy") GNSS jammer of
+tens of milliwatts to a watt denies GPS L1 out to several kilometres over an
+unobstructed line of sight, which a drone in the air has. 10 km covers that with
+margin; larger military systems are outside what this simulation models.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 import msgpack
 
-RF_VERSION = 1
-MAX_RF_BYTES = 512
+RF_VERSION = 2
+MAX_RF_BYTES = 1024  # the longest honest message (3-D spoofer, 64-character id) is ~450
 MAX_ID_CHARS = 64
+MAX_RANGE_M = 10_000.0  # the physical ceiling (module docstring)
+MAX_AUTH_BYTES = 512
+SIGNATURE_BYTES = 64
 KINDS = ("jam", "spoof")
-_KEYS = ("v", "id", "kind", "pos", "range", "on", "drift", "max")
+_KEYS = ("v", "id", "kind", "pos", "range", "on", "drift", "max", "t", "auth", "sig")
 
 
 class RFFormatError(ValueError):
@@ -55,8 +71,43 @@ class Emitter:
         return self.on and math.dist(self.pos_enu_m, pos_enu_m) <= self.range_m
 
 
-def encode(emitter: Emitter) -> bytes:
-    """The wire form of `emitter`."""
+@dataclass(frozen=True)
+class RFMessage:
+    """One decoded RF message: the emitter's state, when it was sent, the launcher's
+    authorisation (still to be checked) and the emitter's signature of `signed`."""
+
+    emitter: Emitter
+    sent_s: float  # Unix seconds
+    authorisation: bytes
+    signature: bytes
+
+    @property
+    def signed(self) -> bytes:
+        return signed_bytes(self.emitter, self.sent_s, self.authorisation)
+
+
+def signed_bytes(emitter: Emitter, sent_s: float, authorisation: bytes) -> bytes:
+    """What the emitter signs: every field but the signature, in a fixed order."""
+    fields = [
+        RF_VERSION,
+        emitter.emitter_id,
+        emitter.kind,
+        [float(x) for x in emitter.pos_enu_m],
+        float(emitter.range_m),
+        bool(emitter.on),
+        [float(x) for x in emitter.drift_enu_m_s],
+        float(emitter.max_offset_m),
+        float(sent_s),
+        bytes(authorisation),
+    ]
+    packed: bytes = msgpack.packb(fields, use_bin_type=True)
+    return packed
+
+
+def encode(
+    emitter: Emitter, *, sent_s: float, authorisation: bytes, sign: Callable[[bytes], bytes]
+) -> bytes:
+    """The wire form of `emitter` sent at `sent_s`, signed with `sign` (the emitter's key)."""
     body = {
         "v": RF_VERSION,
         "id": emitter.emitter_id,
@@ -66,13 +117,17 @@ def encode(emitter: Emitter) -> bytes:
         "on": bool(emitter.on),
         "drift": [float(x) for x in emitter.drift_enu_m_s],
         "max": float(emitter.max_offset_m),
+        "t": float(sent_s),
+        "auth": bytes(authorisation),
+        "sig": sign(signed_bytes(emitter, sent_s, authorisation)),
     }
     packed: bytes = msgpack.packb(body, use_bin_type=True)
     return packed
 
 
-def decode(raw: bytes) -> Emitter:
-    """The emitter in `raw`; raises RFFormatError unless it is exactly the documented map."""
+def decode(raw: bytes) -> RFMessage:
+    """The message in `raw`; raises RFFormatError unless it is exactly the documented map
+    (the authorisation and the signature are checked by `swarmd.rfenv`, not here)."""
     if len(raw) > MAX_RF_BYTES:
         raise RFFormatError("oversized")
     try:
@@ -99,7 +154,12 @@ def decode(raw: bytes) -> Emitter:
     )
     if emitter.range_m < 0 or emitter.max_offset_m < 0:
         raise RFFormatError("negative")
-    return emitter
+    auth, sig = body["auth"], body["sig"]
+    if type(auth) is not bytes or not 0 < len(auth) <= MAX_AUTH_BYTES:
+        raise RFFormatError("bad_authorisation")
+    if type(sig) is not bytes or len(sig) != SIGNATURE_BYTES:
+        raise RFFormatError("bad_signature")
+    return RFMessage(emitter, _number(body["t"]), auth, sig)
 
 
 def _number(value: object) -> float:

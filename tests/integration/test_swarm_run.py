@@ -160,7 +160,7 @@ def runs() -> Iterator[Runs]:
 def copy_mission(source: Path, target: Path) -> Path:
     """A private copy of a planned mission (each run writes its own results/)."""
     target.mkdir()
-    for name in ("manifest.json", "truth.json"):
+    for name in ("manifest.json", "truth.json", "authority.json"):  # emitters need authority
         (target / name).write_bytes((source / name).read_bytes())
     (target / "clues").mkdir()
     for clue in (source / "clues").iterdir():

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from adversary.emitter import broadcast
+from adversary.emitter import broadcast, forged_credential
 from swarmd.vehicle import rf
 
 JAMMER = rf.Emitter("jam-1", "jam", (10.0, 20.0), 50.0)
+CREDENTIAL = forged_credential("m", JAMMER)  # the signatures are swarmd.rfenv's to check
 
 
 class FakeTime:
@@ -22,9 +23,10 @@ class FakeTime:
 def test_it_repeats_every_period_then_switches_off_when_its_time_is_up() -> None:
     fake, sent = FakeTime(), []
     broadcast(
-        lambda key, payload: sent.append((fake.now, key, rf.decode(payload))),
+        lambda key, payload: sent.append((fake.now, key, rf.decode(payload).emitter)),
         "k",
         JAMMER,
+        credential=CREDENTIAL,
         period_s=0.25,
         duration_s=1.0,
         should_stop=lambda: False,
@@ -40,9 +42,10 @@ def test_it_repeats_every_period_then_switches_off_when_its_time_is_up() -> None
 def test_a_stop_ends_it_at_once_and_it_still_switches_off() -> None:
     fake, sent = FakeTime(), []
     broadcast(
-        lambda key, payload: sent.append(rf.decode(payload)),
+        lambda key, payload: sent.append(rf.decode(payload).emitter),
         "k",
         JAMMER,
+        credential=CREDENTIAL,
         period_s=5.0,
         duration_s=None,
         should_stop=lambda: fake.now >= 1.0,  # a signal arrives a second in

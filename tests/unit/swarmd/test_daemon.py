@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import random
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,7 @@ import msgpack
 import numpy as np
 import pytest
 
+from adversary.emitter import forged_credential
 from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
 from launcher.results.logs import read_log as fold_log
 from swarmd import eventlog
@@ -316,7 +318,7 @@ def test_an_equivocating_hook_is_caught_and_excluded(
     assert any(m is not None for _, m in hook.seen)
 
 
-def test_garbage_and_bad_rf_are_counted_by_reason_and_rf_reaches_the_vehicle(
+def test_garbage_and_bad_rf_are_counted_by_reason_and_a_forged_jammer_acts_not(
     planned: PlannedMission, network: FakeNetwork, log_dir: Path
 ) -> None:
     daemons = [make_daemon(planned, network, i, log_dir) for i in range(5)]
@@ -325,15 +327,20 @@ def test_garbage_and_bad_rf_are_counted_by_reason_and_rf_reaches_the_vehicle(
     fly_until_started(daemons, network.clock)
     outsider.publish(keys.raw_message(mission, 0, DroneId(0)), b"\xc1 not msgpack")
     outsider.publish(keys.gnss_emitter(mission, "x"), b"nonsense")
-    jam = rf.Emitter("j", "jam", planned.manifest.launch_enu_m, 1e6)
-    outsider.publish(keys.gnss_emitter(mission, "j"), rf.encode(jam))
+    # Issue 19's jammer, signed with a key of the outsider's own: it covers everyone.
+    jam = rf.Emitter("j", "jam", planned.manifest.launch_enu_m, rf.MAX_RANGE_M)
+    forged = forged_credential(mission, jam)
+    sign = forged.signer.sign
+    raw = rf.encode(jam, sent_s=time.time(), authorisation=forged.authorisation_bytes, sign=sign)
+    outsider.publish(keys.gnss_emitter(mission, "j"), raw)
     outsider.up = False
     done = fly(daemons, network.clock)
-    assert {s.code for s in done.values()} == {1}  # everyone jammed: nobody can report
+    assert {s.code for s in done.values()} == {0}  # refused: nobody was jammed
     [exit_] = events(log_dir, 0, "exit")
-    assert exit_["outsiders"]["malformed"] == 1 and exit_["rejections"]["bad_rf"] == 1
-    assert events(log_dir, 0, "withdrew")[0]["reason"] == "no_fix"
-    assert events(log_dir, 0, "aborted")
+    # Counted with the outsiders' refusals where those are apart (docs/security.md §4).
+    assert exit_["rejections"].get("bad_rf", 0) + exit_.get("outsiders", {}).get("bad_rf", 0) == 2
+    assert daemons[0].rf.refused == {"malformed": 1, "unauthorised": 1}
+    assert not events(log_dir, 0, "withdrew")
 
 
 def test_frames_for_a_finished_step_are_dropped_by_key_but_evidence_and_its_decides(

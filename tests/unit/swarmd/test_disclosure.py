@@ -182,4 +182,4 @@ def _aims_away(msg: Any, pos: tuple[float, ...], point: tuple[float, ...]) -> bo
     cos = (to_point[0] * velocity[0] + to_point[1] * velocity[1]) / (
         math.hypot(*to_point) * math.hypot(*velocity)
     )
-    return cos < math.cos(math.radians(10))
+    return bool(cos < math.cos(math.radians(10)))

@@ -170,9 +170,18 @@ def test_the_registry_builds_by_name_and_refuses_unknown_names() -> None:
         make_vehicle("warp", SPEC)
 
 
+def signed(e: rf.Emitter, sent_s: float = 1.0e9) -> bytes:
+    """`e` on the wire, with a stand-in authorisation (rf.decode does not check it)."""
+    return rf.encode(e, sent_s=sent_s, authorisation=b"auth", sign=lambda data: bytes(64))
+
+
 def test_rf_round_trip() -> None:
     e = rf.Emitter("s-2", "spoof", (1.0, 2.0, 3.0), 250.0, True, (0.5, 0.0, 0.0), 80.0)
-    assert rf.decode(rf.encode(e)) == e
+    message = rf.decode(signed(e, 1.5e9))
+    assert (message.emitter, message.sent_s, message.authorisation) == (e, 1.5e9, b"auth")
+    assert message.signed == rf.signed_bytes(e, 1.5e9, b"auth")
+    longest = rf.Emitter("x" * rf.MAX_ID_CHARS, "spoof", (1e9,) * 3, 1e4, True, (1e3,) * 3, 1.0)
+    assert len(signed(longest)) + 300 <= rf.MAX_RF_BYTES  # room for a real authorisation
 
 
 @pytest.mark.parametrize(
@@ -181,10 +190,12 @@ def test_rf_round_trip() -> None:
         b"",
         b"\xc1",
         b"\x90",
-        rf.encode(jammer()).replace(b"jam", b"zap"),
-        rf.encode(rf.Emitter("j", "jam", (0.0, 0.0), -1.0)),
+        signed(jammer()).replace(b"jam", b"zap"),
+        signed(rf.Emitter("j", "jam", (0.0, 0.0), -1.0)),
+        rf.encode(jammer(), sent_s=1.0, authorisation=b"", sign=lambda data: bytes(64)),
+        rf.encode(jammer(), sent_s=1.0, authorisation=b"a", sign=lambda data: bytes(63)),
         b"\x81\xa1v\x01",
-        bytes(600),
+        bytes(rf.MAX_RF_BYTES + 1),
     ],
 )
 def test_rf_decode_rejects_bad_input(raw: bytes) -> None:
