@@ -112,7 +112,8 @@ def issue(
     """Make sure `tls_dir` holds the CA and a certificate for each of `names`.
 
     A missing CA is created for mission `mission_id` (then every certificate is issued
-    afresh); an existing one is reused, and only names without a certificate are issued.
+    afresh); an existing one is reused, and only names without a certificate in date
+    are issued.
     The router's certificate names `ROUTER_HOSTS` plus `router_hosts`. Raises ConfigError for a
     bad name or validity, or a CA that cannot be read."""
     if not 1 <= validity_days <= 3650:
@@ -130,11 +131,12 @@ def issue(
     else:
         ca_key, ca_cert = _load_ca(ca_key_path, ca_cert_path)
         _check_ca(tls_dir, mission_id)
+        until = min(until, ca_cert.not_valid_after_utc)  # a certificate outlives no CA
     created = []
     for name in names:
         cert_path, key_path = tls.cert_path(tls_dir, name), tls.key_path(tls_dir, name)
-        if not fresh_ca and cert_path.is_file() and key_path.is_file():
-            continue
+        if not fresh_ca and key_path.is_file() and _in_date(cert_path, now):
+            continue  # kept; one that has expired (or cannot be read) is issued again
         hosts = (*ROUTER_HOSTS, *router_hosts) if name == tls.ROUTER else ()
         key = ec.generate_private_key(ec.SECP256R1())
         cert = _leaf(
@@ -235,6 +237,14 @@ def _sans(hosts: Sequence[str]) -> list[x509.GeneralName]:
         except ValueError:
             names.append(x509.DNSName(host))
     return names
+
+
+def _in_date(cert_path: Path, now: datetime.datetime) -> bool:
+    try:
+        cert = tls.read_certificate(cert_path)
+    except ConfigError:
+        return False
+    return cert.not_before <= now <= cert.not_after
 
 
 def _check_ca(tls_dir: Path, mission_id: str) -> None:

@@ -74,6 +74,15 @@ def test_an_existing_pki_is_kept_and_only_what_is_missing_issued(tmp_path: Path)
     _cert(tmp_path / "emitter-jam-1.pem").verify_directly_issued_by(_cert(tmp_path / "ca.pem"))
 
 
+def test_an_expired_certificate_is_issued_again(tmp_path: Path) -> None:
+    long_ago = datetime.datetime.now(datetime.UTC) - datetime.timedelta(days=200)
+    pki.issue(tmp_path, MISSION, ["drone-0"], validity_days=3000, now=long_ago)  # the CA
+    pki.issue(tmp_path, MISSION, ["drone-1"], validity_days=30, now=long_ago)
+    again = pki.issue(tmp_path, MISSION, ["drone-0", "drone-1"])
+    assert again.created == ("drone-1",)
+    assert _cert(tmp_path / "drone-1.pem").not_valid_after_utc > datetime.datetime.now(datetime.UTC)
+
+
 def test_another_missions_ca_is_not_reused(tmp_path: Path) -> None:
     pki.issue(tmp_path, "ffff", ["drone-0"])
     with pytest.raises(ConfigError, match="not of mission"):
