@@ -39,6 +39,7 @@ import swarmd.without_openssl  # noqa: F401 - before anything imports hashlib
 from swarmd.core.messages import DroneId
 from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.daemon import EXIT_CRASHED, Daemon, DaemonConfig
+from swarmd.disclosure import PositionDisclosure
 from swarmd.errors import ConfigError, SwarmError
 from swarmd.eventlog import EventLog
 from swarmd.hooks import OutgoingHook
@@ -178,7 +179,11 @@ def run_drone(
         tls_files=tls_files,
     )
     log = EventLog(args.log, clue.drone_id)
-    observers = DroneObservers.open(me, vehicle, log, manifest.origin, args.gcs)
+    # Telemetry and the GCS show one position, withheld until each step's Reveal.
+    disclosure = PositionDisclosure(vehicle, manifest.waypoints)
+    observers = DroneObservers.open(
+        me, vehicle, log, manifest.origin, args.gcs, disclosure=disclosure
+    )
     autopilot = vehicle if isinstance(vehicle, AutopilotVehicle) else None
     try:
         if autopilot is not None:
@@ -215,6 +220,7 @@ def run_drone(
                 outgoing=outgoing,
                 on_action=observers.on_action,
                 on_telemetry=observers.on_telemetry,
+                disclosure=disclosure,
             )
             return daemon.run(lambda: signals[0] if signals else None).code
         finally:
