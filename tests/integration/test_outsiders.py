@@ -14,11 +14,13 @@ the flood rate achieved) are benchmarks/outsiders.py's.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -151,3 +153,56 @@ def test_under_tls_every_outsider_is_refused_at_connect(fly: Any) -> None:
         assert not stats["connected"] and stats["sent"] == 0, stats
     exits = {p["name"]: p["exit_code"] for p in summary["processes"] if p["role"] == "outsider"}
     assert exits == {f"outsider-{m}": 1 for m in modes}
+
+
+def test_under_tls_a_stolen_certificate_reaches_only_its_own_keys(
+    mission: Path, tmp_path: Path
+) -> None:
+    """A forger holding drone 3's certificate (not its clue) gets in, but the router's
+    ACL lets it put under drone 3's keys alone: its forgeries claiming the six other
+    ids never arrive, and those under 3's own keys still fail the MAC."""
+    argv = [sys.executable, "-m", "launcher.cli", "run", str(mission), "--json", "--tls"]
+    argv += ["--time-scale", "8"]
+    (mission / "results" / "processes.json").unlink(missing_ok=True)  # not the last run's
+    with (tmp_path / "run.out").open("wb") as out:
+        run = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    forger: subprocess.Popen[bytes] | None = None
+    try:
+        router = wait_for_router(mission, run)
+        tls = mission / "tls"
+        stats = tmp_path / "forge.json"
+        forge = [sys.executable, "-m", "adversary.cli", "outsider", "forge", "--rate", "200"]
+        forge += ["--for", "10", "--manifest", str(mission / "manifest.json")]
+        forge += ["--stats", str(stats), "--zenoh-connect", router, "--tls-ca", str(tls / "ca.pem")]
+        forge += ["--tls-cert", str(tls / "drone-3.pem"), "--tls-key", str(tls / "drone-3.key")]
+        forger = subprocess.Popen(forge, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        assert forger.wait(timeout=120) == 0
+        code = run.wait(timeout=RUN_S)
+    finally:
+        if forger is not None and forger.poll() is None:
+            forger.kill()
+            forger.wait()
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    summary = json.loads((mission / "results" / "summary.json").read_text())
+    assert_unharmed(code, summary)
+    sent = json.loads(stats.read_text())
+    assert sent["connected"] and sent["sent"] > 100
+    # Without the ACL each forgery reaches the six other drones: 6 x sent refusals.
+    # With it only those under drone 3's keys (a seventh of them) arrive at all.
+    assert 0 < rejected(summary, "bad_mac") < 6 * sent["sent"] / 3
+
+
+def wait_for_router(mission: Path, run: subprocess.Popen[bytes]) -> str:
+    """The router's endpoint, from processes.json, once the launcher has written it."""
+    path = mission / "results" / "processes.json"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and run.poll() is None:
+        with contextlib.suppress(OSError, ValueError):
+            for proc in json.loads(path.read_text()):
+                if proc["role"] == "router":
+                    argv = proc["argv"]
+                    return str(argv[argv.index("--listen") + 1])
+        time.sleep(0.1)
+    pytest.fail("the launcher never reported its router")
