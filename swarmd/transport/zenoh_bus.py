@@ -126,6 +126,9 @@ def zenoh_config(
         _check_endpoint(endpoint)
     if tls_files is not None:
         connect, listen = [tls.endpoint(e) for e in connect], [tls.endpoint(e) for e in listen]
+        # A scouted router is dialled on whatever locator it announces, tcp/ included:
+        # under TLS only the endpoints we were given count.
+        multicast = False if multicast is None else multicast
     config = _load(config_file)
     default = zenoh.Config()
     ours: dict[str, Any] = {

@@ -126,6 +126,7 @@ def test_a_client_config_holds_mutual_tls_and_tls_endpoints(tls_dir: Path) -> No
     assert link["enable_mtls"] is True
     assert link["verify_name_on_connect"] is True
     assert link["listen_certificate"] is None
+    assert json.loads(config.get_json("scouting/multicast/enabled")) is False
 
 
 def test_a_router_config_listens_on_tls_only(tls_dir: Path) -> None:
