@@ -45,12 +45,17 @@ class Copies:
     """The envelopes taken in lately, and how often each came again."""
 
     def __init__(self) -> None:
+        self._current = 0  # the drone's step, as `forget_before` was last told
         self._seen: dict[bytes, list[int]] = {}  # digest -> [step, times received]
         self._by_step: dict[int, list[bytes]] = {}
         self._per_sender: Counter[tuple[int, int]] = Counter()  # (step, sender) -> notes
 
     def note(self, envelope: bytes, step: int, sender: int) -> None:
-        """Remember an authenticated envelope of `sender` for `step` (taken in once)."""
+        """Remember an authenticated envelope of `sender` for `step` (taken in once).
+        Only a step near ours (the one left to the next): an insider's messages for far
+        steps, which the core drops anyway, must not open a note per step."""
+        if not self._current - 1 <= step <= self._current + 1:
+            return
         digest = _digest(envelope)
         if digest in self._seen or self._per_sender[step, sender] >= PER_SENDER_STEP:
             return
@@ -68,7 +73,8 @@ class Copies:
         return entry[0] < current_step - 1 or phase in SENT_ONCE
 
     def forget_before(self, step: int) -> None:
-        """Drop the notes of steps before `step` - KEEP_STEPS."""
+        """The drone is at `step`: drop the notes of steps before `step` - KEEP_STEPS."""
+        self._current = step
         for old in [s for s in self._by_step if s < step - KEEP_STEPS]:
             for digest in self._by_step.pop(old):
                 del self._seen[digest]
