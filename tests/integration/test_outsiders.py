@@ -206,3 +206,17 @@ def wait_for_router(mission: Path, run: subprocess.Popen[bytes]) -> str:
                     return str(argv[argv.index("--listen") + 1])
         time.sleep(0.1)
     pytest.fail("the launcher never reported its router")
+
+
+def test_a_dead_drone_kept_alive_by_a_stolen_token_costs_no_decision(
+    fly: Any, tmp_path: Path
+) -> None:
+    """Drone 0 is killed at step 1 while an impersonator holds a token with its id:
+    its peers keep it as a member and wait out its deadlines, and still decide right."""
+    faults = tmp_path / "faults.json"
+    kill = {"kind": "kill", "drones": [0], "at_step": 1, "at_phase": "commit"}
+    faults.write_text(json.dumps({"faults": [kill]}))
+    code, summary = fly([{"mode": "impersonate"}], "--faults", str(faults))
+    assert code == 0, summary.get("outcome")
+    assert summary["success"] and summary["wrong_decisions"] == 0
+    assert summary["lost"] == [0] and summary["honest_finished"] == 6
