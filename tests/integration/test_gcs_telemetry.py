@@ -1,6 +1,8 @@
 """`swarm run --gcs udpout:127.0.0.1:PORT`: a MAVLink listener (what MAVProxy's
 `--master=udpin:...` is) sees every drone as its own system, where its log says it
-is, and hears what it decided. Kinematic drones: no autopilot is needed for this."""
+is whenever that is public (`swarmd.disclosure`: not from a flight to a step's point
+until the drone's Reveal of it), and hears what it decided. Kinematic drones: no
+autopilot is needed for this."""
 
 from __future__ import annotations
 
@@ -22,6 +24,23 @@ from swarmd.geodesy import geodetic_to_enu
 from swarmd.mission import load_manifest
 
 DRONES = 5  # the conftest's mission
+MARGIN_S = 0.3  # wall: a logged point this close to a Fly or a Reveal may fall either side
+
+
+def _disclosed(entries: list[Any], entry: Any, steps: int) -> bool:
+    """Whether the log shows `entry` as a Position logged clear of every withheld
+    window: from a Fly of step s (0 <= s < K) to the Reveal of step s."""
+    if not isinstance(entry.record, el.Position):
+        return False
+    t = entry.t_wall_s
+    flights = [e for e in entries if isinstance(e.record, el.Fly) and 0 <= e.record.step < steps]
+    reveals = [e for e in entries if isinstance(e.record, el.Revealed)]
+    for fly in flights:
+        ends = [r.t_wall_s for r in reveals if r.record.step == fly.record.step]
+        until = min(ends, default=math.inf)
+        if fly.t_wall_s - MARGIN_S <= t <= until + MARGIN_S:
+            return False
+    return True
 
 
 class Listener:
@@ -70,13 +89,15 @@ def test_a_ground_station_sees_every_drone_where_its_log_says(
     argv += ["--gcs", f"udpout:127.0.0.1:{listener.port}"]
     done = subprocess.run(argv, capture_output=True, timeout=300, check=False)
     assert done.returncode == 0, done.stderr.decode(errors="replace")[-2000:]
-    origin = load_manifest(mission / "manifest.json").origin
+    manifest = load_manifest(mission / "manifest.json")
+    origin, waypoints = manifest.origin, manifest.waypoints
     systems = {m.get_srcSystem() for m in listener.messages if m.get_type() == "HEARTBEAT"}
     assert systems == set(range(1, DRONES + 1))
     for drone in range(DRONES):
         system = drone + 1
         entries = el.read_log(mission / "results" / "logs" / f"drone-{drone}.jsonl")
         track = [p.pos_enu_m for p in el.entries_of(entries, el.Position)]
+        shown = [p.record.pos_enu_m for p in entries if _disclosed(entries, p, waypoints)]
         positions = listener.of("GLOBAL_POSITION_INT", system)
         assert len(positions) > 10 and len(track) > 2
         heard = [
@@ -84,8 +105,10 @@ def test_a_ground_station_sees_every_drone_where_its_log_says(
         ]
         # It ends where its log ends (a 2-D track; the log thins points 1 m apart) ...
         assert math.dist(heard[-1], track[-1]) < 1.5
-        # ... and every logged point was heard, to the fix's 1e-7 degree (about 1 cm).
-        for point in track:
+        # ... and every point logged while its position was public was heard, to the
+        # fix's 1e-7 degree (about 1 cm); while it flew to a point, it was held (a
+        # drone moves little while public: it hovers at revealed points, then ends).
+        for point in shown:
             assert min(math.dist(point, h) for h in heard) < 0.05
         texts = [t.text for t in listener.of("STATUSTEXT", system)]
         decided = [t for t in texts if t.startswith(("step 0 decided", "step 0 adopted"))]
