@@ -14,6 +14,7 @@ with a certificate in DIR.
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 from pathlib import Path
 from types import FrameType
@@ -54,6 +55,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not 0 < args.lease < math.inf:  # an infinite lease overflows in zenoh's config
+        raise ConfigError(f"--lease must be a positive number of seconds, got {args.lease}")
     config = router_config(
         args.listen or [DEFAULT_LISTEN],
         connect=args.connect,
