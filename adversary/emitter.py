@@ -81,6 +81,11 @@ def check_emitter(emitter: rf.Emitter, manifest: Manifest) -> rf.Emitter:
             f"{where}: range must be at most {rf.MAX_RANGE_M:g} m (a jammer's physical"
             f" reach; docs/security.md), got {e.range_m:g}"
         )
+    if math.hypot(*e.drift_enu_m_s) > rf.MAX_DRIFT_M_S:
+        raise ConfigError(
+            f"{where}: drift must be at most {rf.MAX_DRIFT_M_S:g} m/s (a spoofer's ceiling;"
+            f" swarmd/vehicle/rf.py), got {math.hypot(*e.drift_enu_m_s):g}"
+        )
     if not (math.isfinite(e.max_offset_m) and e.max_offset_m >= 0):
         raise ConfigError(f"{where}: max offset must be >= 0 metres, got {e.max_offset_m}")
     if e.kind == "jam" and (e.drift_enu_m_s or e.max_offset_m):

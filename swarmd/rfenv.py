@@ -4,7 +4,8 @@ The RF topic is open to anyone who reaches the bus (without TLS; with it, the ro
 ACL lets only emitter certificates publish there, and this check still applies).
 `RFEnvironment` stands between the topic and the vehicle. An RF message acts only if:
 
-1. it decodes (`swarmd.vehicle.rf.decode`) and claims no more than MAX_RANGE_M;
+1. it decodes (`swarmd.vehicle.rf.decode`) and claims no more than MAX_RANGE_M and,
+   for a spoofer, no faster drift than MAX_DRIFT_M_S;
 2. it was sent within MAX_CLOCK_SKEW_S of our clock, and later than the last message
    we took from that emitter (a copy replayed later is refused);
 3. its authorisation is signed by the mission authority our clue pins
@@ -30,6 +31,7 @@ with its own, and the launcher dates the authorisation.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -137,7 +139,7 @@ class RFEnvironment:
         except rf.RFFormatError as err:
             raise RFRefused(str(err)) from None
         e = message.emitter
-        if e.range_m > rf.MAX_RANGE_M:
+        if e.range_m > rf.MAX_RANGE_M or math.hypot(*e.drift_enu_m_s) > rf.MAX_DRIFT_M_S:
             raise RFRefused("over_ceiling")
         if abs(message.sent_s - now_s) > MAX_CLOCK_SKEW_S:
             raise RFRefused("stale" if message.sent_s < now_s else "future")

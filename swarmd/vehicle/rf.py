@@ -29,6 +29,12 @@ MAX_RANGE_M, the physical ceiling: a handheld ("personal privacy") GNSS jammer o
 tens of milliwatts to a watt denies GPS L1 out to several kilometres over an
 unobstructed line of sight, which a drone in the air has. 10 km covers that with
 margin; larger military systems are outside what this simulation models.
+
+MAX_DRIFT_M_S, the spoofer's ceiling: a spoofer that captures a receiver drags its
+solution away slowly enough for the receiver to follow, metres per second. 100 m/s
+covers that with margin and keeps a captive's offset finite and inside the wire
+format's coordinates for a day of capture; a drift of 1e308 m/s made the vehicle's
+fixes infinite or NaN, and the drone's next Reveal unencodable (found by fuzz/).
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ RF_VERSION = 2
 MAX_RF_BYTES = 1024  # the longest honest message (3-D spoofer, 64-character id) is ~450
 MAX_ID_CHARS = 64
 MAX_RANGE_M = 10_000.0  # the physical ceiling (module docstring)
+MAX_DRIFT_M_S = 100.0  # a spoofer's ceiling (module docstring)
 MAX_AUTH_BYTES = 512
 SIGNATURE_BYTES = 64
 KINDS = ("jam", "spoof")
