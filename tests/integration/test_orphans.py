@@ -1,7 +1,7 @@
 """A launcher killed with -9 leaves no child behind, not even a stopped one.
 
 The launcher runs in a subprocess; once `results/processes.json` lists what it
-started (router, drones, zombie, emitter), one drone is SIGSTOPped and the launcher is
+started (router, drones, zombie, emitter, outsider), one drone is SIGSTOPped and the launcher is
 sent SIGKILL. Every listed pid must then disappear (or be a zombie waiting for init
 to reap it): the kernel's PR_SET_PDEATHSIG SIGKILL reaches a stopped process too.
 """
@@ -55,8 +55,10 @@ def test_a_stopped_drone_dies_with_a_killed_launcher(tmp_path: Path) -> None:
             }
         )
     )
+    outsiders = tmp_path / "outsiders.json"
+    outsiders.write_text(json.dumps({"outsiders": [{"mode": "sniff"}]}))
     argv = [sys.executable, "-m", "launcher.cli", "run", str(mission), "--zombies", "1"]
-    argv += ["--start-wait", "120", "--emitters", str(emitters)]
+    argv += ["--start-wait", "120", "--emitters", str(emitters), "--outsiders", str(outsiders)]
     out = (tmp_path / "launcher.out").open("wb")
     launcher = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT)
     out.close()
@@ -72,7 +74,7 @@ def test_a_stopped_drone_dies_with_a_killed_launcher(tmp_path: Path) -> None:
         children = json.loads(listing.read_text())
         pids = [int(c["pid"]) for c in children]
         roles = {c["role"] for c in children}
-        assert {"router", "drone", "zombie", "emitter"} <= roles
+        assert {"router", "drone", "zombie", "emitter", "outsider"} <= roles
         drone = next(int(c["pid"]) for c in children if c["role"] == "drone")
         os.kill(drone, signal.SIGSTOP)
         wait_until(lambda: _state(drone) in ("T", "t"), 10.0, "the drone to stop")
