@@ -12,7 +12,7 @@ as gone) it compares their decisions with `truth.json`. It writes, under DIR/res
   logs/            drone-<i>.jsonl (event logs), drone-<i>.out and router.out (stdout/stderr)
   mission.png      the plot (`launcher.results.plot`)
 
-`--outsiders FILE` starts keyless attackers after the drones (`swarm-adversary
+`--outsiders FILE` starts keyless attackers before the drones (`swarm-adversary
 outsider`, one per entry of the file; adversary/outsider_schedule.py), and
 summary.json reports what each did (`outsider_attacks`).
 `--faults FILE` applies a fault schedule (kill, freeze, restart here; see

@@ -255,8 +255,10 @@ class Swarm:
         self.credentials: dict[str, Path] = {}  # emitter id -> its credential file
 
     def start(self) -> None:
-        """Start the router and wait until it listens, then every drone and zombie, then
-        the emitters (which repeat their state, so drones that join later still hear it)."""
+        """Start the router and wait until it listens, then the outsiders (attackers are on
+        the network first: a sniffer hears the first frame, a flood meets the start wait),
+        every drone and zombie, then the emitters (which repeat their state, so drones
+        that join later still hear it)."""
         # Authorised before anything starts: a missing authority is refused up front.
         self.credentials = {
             e.emitter_id: issue_credential(self.spec.manifest_path, e) for e in self.spec.emitters
@@ -266,12 +268,12 @@ class Swarm:
             self.router = self._start_router()
         else:
             self.peer_ports = free_ports(self.spec.drones)
+        for attack in self.spec.outsiders:
+            self._start_outsider(attack)
         for i in range(self.spec.drones):
             self.drones[DroneId(i)] = self._start_drone(DroneId(i))
         for emitter in self.spec.emitters:
             self._start_emitter(emitter)
-        for attack in self.spec.outsiders:
-            self._start_outsider(attack)
 
     def tend(self) -> Child | None:
         """Restart the router if it died; returns the new router child, if any."""

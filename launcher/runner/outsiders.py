@@ -1,9 +1,9 @@
 """The outsiders of a `swarm run --outsiders FILE`: how each is started, what it did.
 
 Each `adversary.outsider_schedule.Attack` is one `swarm-adversary outsider` child,
-started after the drones with the run's transport flags and nothing else: it holds
-no clue, no key and no certificate, so it is not given the run's `--zenoh-config`
-either (that file may hold credentials). Under TLS it is told the CA certificate,
+started before the drones (it is on the network first) with the run's transport
+flags and nothing else: it holds no clue, no key and no certificate, so it is not
+given the run's `--zenoh-config` either (that file may hold credentials). Under TLS it is told the CA certificate,
 which is public, and presents none. It writes its stats to `logs/outsider-<name>.json`
 when the launcher stops it (SIGTERM), and a sniffer its records to
 `logs/outsider-<name>.jsonl`; `outsider_reports` reads the stats back for summary.json
