@@ -50,7 +50,9 @@ def write_mission_log(path: Path, drone: int, *, finish: bool = True) -> None:
     log.write(el.Decided(1, 0, (7.0, 8.0), ids[:2], (), True, (), threshold=0), 80.0)
     if finish:
         log.write(el.Finished(waypoint_enu_m=(7.0, 8.0)), 80.0)
-        log.write(el.Exit(0, "finished", rejections={"stale_step": 3}, queue_overflow=0), 81.0)
+        outsiders = {"bad_mac": 7, "replay": drone}
+        exit_ = el.Exit(0, "finished", {"stale_step": 3}, queue_overflow=0, outsiders=outsiders)
+        log.write(exit_, 81.0)
     log.close()
 
 
@@ -82,6 +84,9 @@ def test_records_feed_the_summary_shape(tmp_path: Path, planned: tuple) -> None:
         logs.append(read_log(path).record(liar=drone == 6))
     summary = summarize(manifest, truth, logs, Counter(), {"mode": "run"})
     assert summary["honest_total"] == 6 and summary["liars"] == [6]
+    # What the drones refused from outsiders, summed apart from the insiders' rejections.
+    n = manifest.drones
+    assert summary["outsiders"] == {"bad_mac": 7 * n, "replay": sum(range(n))}
     assert [s["decided"] for s in summary["steps"]] == [6, 6]
 
 
@@ -212,7 +217,12 @@ def test_the_table_shows_routine_drops_apart_from_refusals() -> None:
     assert "dropped as late or repeated (normal traffic): duplicate=3, stale_step=41" in text
     assert "refused messages: bad_mac=2" in text
     print_table(summary | {"rejections": {"stale_step": 1}}, console)
-    assert "refused messages: none" in console.export_text()
+    text = console.export_text()
+    assert "refused messages: none" in text and "outsiders" not in text
+    print_table(summary | {"outsiders": {"bad_mac": 9, "replay": 2}}, console)
+    assert "refused from outsiders (unauthenticated, replays): bad_mac=9, replay=2" in (
+        console.export_text()
+    )
 
 
 def test_the_table_names_the_excluded_drones_by_reason_at_terminal_width() -> None:
