@@ -27,6 +27,7 @@ from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.errors import ConfigError
 from swarmd.intake import HELD_PER_SENDER, DeliberateLoss, Intake
 from swarmd.mission import protocol_params
+from swarmd.replays import Copies
 from swarmd.transport import keys
 
 ME, PEER, OTHER = DroneId(0), DroneId(1), DroneId(2)
@@ -230,3 +231,44 @@ def test_deliberate_loss_drops_a_seeded_share_of_protocol_frames_only() -> None:
 def test_a_deliberate_loss_outside_zero_to_one_is_refused(fraction: float) -> None:
     with pytest.raises(ConfigError, match="test-drop-fraction"):
         DeliberateLoss(fraction, 0)
+
+
+def make_replay_intake() -> Intake:
+    intake = make_intake()
+    intake.copies = Copies()
+    return intake
+
+
+def test_a_replayed_commit_is_dropped_before_decoding_and_counted_with_the_outsiders() -> None:
+    intake, node = make_replay_intake(), make_node(step=1)
+    frame = sample(commit(1))
+    assert received(admit(intake, node, [frame])) == [commit(1)]
+    assert admit(intake, node, [frame, frame]) == []
+    assert intake.outsiders == {Reason.REPLAY: 2}
+
+
+def test_a_resent_decide_goes_to_the_core_as_a_duplicate_a_stale_copy_is_a_replay() -> None:
+    intake, node = make_replay_intake(), make_node(step=1)
+    frame = sample(decide(1))
+    admit(intake, node, [frame])
+    # Answers to an abstainer or an ask are byte-identical: the core counts them.
+    assert received(admit(intake, node, [frame])) == [decide(1)]
+    node.step = 3  # two steps on: nobody honest sends step 1's Decide again
+    assert admit(intake, node, [frame]) == [] and intake.outsiders == {Reason.REPLAY: 1}
+
+
+def test_a_late_frame_never_taken_in_is_stale_not_a_replay() -> None:
+    intake, node = make_replay_intake(), make_node(step=3)
+    assert admit(intake, node, [sample(commit(1))]) == []
+    assert intake.stale_dropped == 1 and not intake.outsiders
+
+
+def test_samples_before_the_start_cannot_open_a_bucket_per_key() -> None:
+    intake = make_intake()
+    rf = keys.all_gnss_emitters(mission()).removesuffix("*")
+    prefix = keys.all_messages(mission()).removesuffix("**")
+    samples = [(f"{rf}e{i}", b"x") for i in range(100)]
+    samples += [(f"{prefix}0/commit/{i}", b"x") for i in range(5, 105)]  # not roster ids
+    samples += [(f"{prefix}0/commit/0{int(PEER)}", b"x")] * 20  # one id, spelt with a 0
+    intake.hold_until_start(samples)
+    assert intake.held == 3 * HELD_PER_SENDER
