@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from adversary.emitter import emitter_flags
+from adversary.emitter import emitter_flags, issue_credential
 from launcher.deploy import image as images
 from launcher.deploy import yamltext
 from launcher.runner.faults import Schedule
@@ -169,6 +169,9 @@ def document(plan: ComposePlan, base: Path) -> dict[str, Any]:
     }
     for name in _tls_files(plan):
         secrets[name] = {"file": _relative(base / "secrets" / name, base)}
+    for emitter in plan.spec.emitters:
+        name = _credential(emitter.emitter_id)
+        secrets[name] = {"file": _relative(base / "secrets" / f"{name}.json", base)}
     return {"services": services, "networks": networks, "secrets": secrets}
 
 
@@ -255,10 +258,14 @@ def _emitter(plan: ComposePlan, emitter: Any, base: Path) -> dict[str, Any]:
     hub = plan.sites[0]
     command = ["swarm-adversary", "emitter", "--manifest", IN_MANIFEST, *emitter_flags(emitter)]
     command += ["--no-multicast", *_client_flags(plan, hub), *_zenoh_flag(plan)]
+    # Its authorisation (swarmd.rfauth), issued by the launcher: a secret of its own.
+    credential = _credential(emitter.emitter_id)
+    command += ["--credential", f"{IN_SECRETS}/{credential}"]
     service = _role(plan, "emitter")
     service["command"] = command + _tls_flag(plan)
+    service["secrets"] = [credential]
     if plan.spec.tls_dir is not None:
-        service["secrets"] = _tls_secrets(plan, tls.emitter_name(emitter.emitter_id))
+        service["secrets"] += _tls_secrets(plan, tls.emitter_name(emitter.emitter_id))
     service["volumes"] = [
         f"{_relative(plan.spec.manifest_path, base)}:{IN_MANIFEST}:ro",
         *_zenoh_volume(plan, base),
@@ -324,6 +331,10 @@ def _secret(drone: DroneId) -> str:
     return f"drone-{int(drone)}-clue"
 
 
+def _credential(emitter_id: str) -> str:
+    return f"emitter-{emitter_id}-credential"
+
+
 def _relative(path: Path, base: Path) -> str:
     """`path` relative to `base`, always starting with "." (compose v1 reads a bare
     name as a named volume)."""
@@ -344,6 +355,11 @@ def _stage_secrets(plan: ComposePlan, folder: Path) -> None:
         assert plan.spec.tls_dir is not None
         copy = folder / name
         write_bytes_atomic(copy, (plan.spec.tls_dir / name).read_bytes(), mode=0o400)
+        _hand_over(plan, copy)
+    for emitter in plan.spec.emitters:
+        issued = issue_credential(plan.spec.manifest_path, emitter)
+        copy = folder / f"{_credential(emitter.emitter_id)}.json"
+        write_bytes_atomic(copy, issued.read_bytes(), mode=0o400)
         _hand_over(plan, copy)
 
 

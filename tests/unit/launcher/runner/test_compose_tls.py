@@ -60,7 +60,9 @@ def test_containers_use_tls_by_default_each_service_its_own_key(mission: Path) -
     ]
     assert router["secrets"] == ["ca.pem", "router.pem", "router.key", "emitter-jam-1.pem"]
     emitter = found["emitter-jam-1"]
-    assert emitter["secrets"] == ["ca.pem", "emitter-jam-1.pem", "emitter-jam-1.key"]
+    credential = "emitter-jam-1-credential"  # its RF authorisation (swarmd.rfauth)
+    assert emitter["secrets"] == [credential, "ca.pem", "emitter-jam-1.pem", "emitter-jam-1.key"]
+    assert emitter["command"][-4:-2] == ["--credential", f"/run/secrets/{credential}"]
     assert emitter["command"][-2:] == ["--tls", "/run/secrets"]
     everything = [s for service in found.values() for s in service.get("secrets", [])]
     assert "ca.key" not in everything
