@@ -306,8 +306,9 @@ def retries(logs: Path, summary: dict[str, Any]) -> int:
 
 
 def _flood_report(report: dict[str, Any]) -> dict[str, Any]:
+    stats = report.get("stats") or {}
     wanted = ("name", "mode", "sent", "achieved_hz", "active_s", "connected", "put_errors")
-    return {k: report[k] for k in wanted if k in report}
+    return {k: stats[k] for k in wanted if k in stats}
 
 
 def _compare(runs: list[dict[str, Any]]) -> dict[str, Any]:
