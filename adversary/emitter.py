@@ -97,7 +97,8 @@ def check_emitter(emitter: rf.Emitter, manifest: Manifest) -> rf.Emitter:
 
 def emitter_flags(emitter: rf.Emitter) -> list[str]:
     """The `swarm-adversary emitter` flags that describe `emitter` (for the launcher)."""
-    flags = ["--kind", emitter.kind, "--id", emitter.emitter_id, "--range", repr(emitter.range_m)]
+    # "--id=ID": an id may start with '-', which argparse would take for a flag (fuzz/).
+    flags = ["--kind", emitter.kind, f"--id={emitter.emitter_id}", "--range", repr(emitter.range_m)]
     flags.append("--pos=" + ",".join(repr(x) for x in emitter.pos_enu_m))
     if emitter.kind == "spoof":
         flags.append("--drift=" + ",".join(repr(x) for x in emitter.drift_enu_m_s))

@@ -121,7 +121,8 @@ def _check_at(a: Attack, where: str) -> None:
 
 def attack_flags(attack: Attack) -> list[str]:
     """The `swarm-adversary outsider` flags that describe `attack` (for the launcher)."""
-    flags = [attack.mode, "--name", attack.label, "--seed", str(attack.seed)]
+    # "--name=NAME": a name may start with '-', which argparse would take for a flag (fuzz/).
+    flags = [attack.mode, f"--name={attack.label}", "--seed", str(attack.seed)]
     flags += ["--start-after", repr(attack.start_after_s)]
     if attack.for_s is not None:
         flags += ["--for", repr(attack.for_s)]
