@@ -54,6 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--force", action="store_true", help="overwrite an existing mission in --out"
     )
+    parser.add_argument(
+        "--tls", action="store_true", help="also issue the mission PKI into --out/tls"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,12 +73,25 @@ def run(args: argparse.Namespace) -> int:
                 args.out.rmdir()  # the empty directory the checks made, and only that
         raise
     m = planned.manifest
+    if args.tls:
+        _issue_certificates(args.out, m.mission_id, m.drones)
     print(
         f"planned mission {m.mission_id}: n={m.drones} d={m.dim} K={m.waypoints} "
         f"f={m.fault_budget} m*={m.m_star} T={m.threshold} τ={m.tolerance_m:.2f} m "
         f"E={m.error_bound_m:.1f} m in {time.perf_counter() - started:.1f} s -> {args.out}"
     )
     return 0
+
+
+def _issue_certificates(out: Path, mission_id: str, drones: int) -> None:
+    """A fresh CA and certificates (router, launcher, drones) for the new mission;
+    emitters and observers get theirs from `swarm deploy certs` or `swarm run --tls`."""
+    import shutil
+
+    from launcher.deploy import pki
+
+    shutil.rmtree(out / pki.TLS_DIR, ignore_errors=True)  # a replaced mission's old PKI
+    pki.issue(out / pki.TLS_DIR, mission_id, pki.identities(drones))
 
 
 def request_from_args(args: argparse.Namespace) -> PlanRequest:

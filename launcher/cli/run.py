@@ -18,6 +18,9 @@ summary.json reports what each did (`outsider_attacks`).
 `--faults FILE` applies a fault schedule (kill, freeze, restart here; see
 launcher.runner.faults) and summary.json records each fault as applied and undone.
 `--containers` flies the same mission in containers (launcher.cli.run_containers).
+`--tls` secures every link with mutual TLS and the router enforces the mission's ACL
+(docs/security.md); the certificates are issued into DIR/tls if absent. Containers
+use TLS unless `--no-tls`.
 
 Exit: 0 success, 1 failed or aborted mission, 2 bad input, 128 + N after signal N.
 Whatever happens, every process it started is stopped and reaped before it returns.
@@ -63,6 +66,7 @@ from swarmd.config import to_mapping, write_json_atomic
 from swarmd.core.messages import DroneId
 from swarmd.errors import ConfigError
 from swarmd.mission import Manifest, Truth
+from swarmd.vehicle import rf
 
 POLL_S = 0.2
 DEADLINE_MARGIN_S = 30.0
@@ -99,6 +103,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--outsiders", type=Path, help="JSON/TOML schedule of keyless attackers to start"
+    )
+    parser.add_argument("--tls", action="store_true", help="mutual TLS and router ACLs (DIR/tls)")
+    parser.add_argument(
+        "--no-tls", action="store_true", help="plain TCP, even in containers (TLS by default)"
     )
     parser.add_argument("--json", action="store_true", help="print summary.json instead of a table")
     parser.add_argument("--containers", action="store_true", help="one container per drone")
@@ -167,6 +175,7 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
     if outsiders_file is not None and not outsiders_file.is_file():
         raise ConfigError(f"--outsiders {outsiders_file}: no such file")
     outsiders = () if outsiders_file is None else load_outsiders(outsiders_file)
+    tls_dir = mission_tls(args, manifest, emitters)
     picked = np.random.default_rng(args.seed).choice(n, size=args.zombies, replace=False)
     return SwarmSpec(
         manifest_path=args.mission / "manifest.json",
@@ -184,7 +193,33 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         emitters=emitters,
         outsiders=outsiders,
         test_drop_fraction=test_drop,
+        tls_dir=tls_dir,
     )
+
+
+def mission_tls(
+    args: argparse.Namespace,
+    manifest: Manifest,
+    emitters: tuple[rf.Emitter, ...],
+    router_hosts: tuple[str, ...] = (),
+) -> Path | None:
+    """DIR/tls, with every certificate the run needs (issued if absent), when the run
+    is under TLS: `--tls`, or containers unless `--no-tls`. None for plain TCP."""
+    if args.tls and args.no_tls:
+        raise ConfigError("--tls and --no-tls contradict each other")
+    if args.no_tls or not (args.tls or args.containers):
+        return None
+    if args.topology == "peer":
+        raise ConfigError("--tls needs the router (--topology router): it enforces the ACL")
+    from launcher.deploy import pki  # cryptography: only for runs that issue certificates
+
+    return pki.ensure(
+        args.mission.resolve(),
+        manifest.mission_id,
+        manifest.drones,
+        emitters=[e.emitter_id for e in emitters],
+        router_hosts=router_hosts,
+    ).resolve()
 
 
 def with_vehicles(

@@ -295,12 +295,12 @@ def _tls_flag(plan: ComposePlan) -> list[str]:
 
 def _tls_secrets(plan: ComposePlan, name: str, *, everyone: bool = False) -> list[str]:
     """The TLS secrets of identity `name`: the CA, its certificate and key (and for
-    a router, `everyone`, the other certificates: its ACL names their holders)."""
+    a router, `everyone`, the emitters' certificates: its ACL grants their holders)."""
     if plan.spec.tls_dir is None:
         return []
     own = [tls.CA_CERT, f"{name}.pem", f"{name}.key"]
-    others = [f for f in _tls_files(plan) if f.endswith(".pem") and f not in own]
-    return own + (others if everyone else [])
+    emitters = [f"{tls.emitter_name(e.emitter_id)}.pem" for e in plan.spec.emitters]
+    return own + (emitters if everyone else [])
 
 
 def _tls_files(plan: ComposePlan) -> list[str]:

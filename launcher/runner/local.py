@@ -236,6 +236,7 @@ class SwarmSpec:
     seed: int = 0
     drone_nice: int = DRONE_NICE
     zenoh_config: Path | None = None
+    tls_dir: Path | None = None  # mutual TLS and the router's ACL (swarmd.transport.tls)
     emitters: tuple[rf.Emitter, ...] = ()  # GNSS jammers and spoofers, one process each
     outsiders: tuple[Attack, ...] = ()  # keyless attackers (launcher.runner.outsiders)
     vehicle: VehicleSetup | None = None  # an autopilot per drone, telemetry out (or neither)
@@ -295,6 +296,8 @@ class Swarm:
         argv += ["--listen", endpoint(self.router_port), "--lease", str(self.spec.lease_s)]
         if self.spec.zenoh_config is not None:
             argv += ["--zenoh-config", str(self.spec.zenoh_config)]
+        if self.spec.tls_dir is not None:
+            argv += ["--tls", str(self.spec.tls_dir), "--manifest", str(self.spec.manifest_path)]
         out = self.spec.log_dir / "router.out"
         child = self.supervisor.spawn("router", "router", argv, out)
         _wait_for_banner(child, out.stat().st_size if out.exists() else 0)
@@ -323,6 +326,8 @@ class Swarm:
         ]  # fmt: skip
         if s.zenoh_config is not None:
             argv += ["--zenoh-config", str(s.zenoh_config)]
+        if s.tls_dir is not None:
+            argv += ["--tls", str(s.tls_dir)]
         if s.vehicle is not None:
             argv += s.vehicle.flags(drone)
         if s.test_drop_fraction:
@@ -339,6 +344,8 @@ class Swarm:
         argv += ["--credential", str(self.credentials[emitter.emitter_id])]
         if s.zenoh_config is not None:
             argv += ["--zenoh-config", str(s.zenoh_config)]
+        if s.tls_dir is not None:
+            argv += ["--tls", str(s.tls_dir)]
         name = f"emitter-{emitter.emitter_id}"
         return self.supervisor.spawn(name, "emitter", argv, s.log_dir / f"{name}.out")
 
