@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -44,6 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.sim and (args.vehicle != "kinematic" or args.gcs is not None):
         raise ConfigError("--sim flies no vehicle and sends no telemetry: drop --vehicle, --gcs")
+    if not 0 < args.time_scale < math.inf:  # refused before the plan overwrites --out
+        raise ConfigError(f"--time-scale must be a positive number, got {args.time_scale}")
     plan_args = _defaults(plan_cli.add_arguments, ["--out", str(args.out), "--drones", "9"])
     plan_args.dim, plan_args.waypoints, plan_args.seed, plan_args.force = 3, 5, args.seed, True
     plan_args.faults = str(DEMO["zombies"])

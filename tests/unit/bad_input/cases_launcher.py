@@ -343,6 +343,16 @@ LAUNCHER_CASES: list[Case] = [
         "--out",
     ),
     Case("demo: --time-scale x", "swarm", ("demo", "--time-scale", "x"), "--time-scale"),
+    *[
+        Case(
+            f"demo: --time-scale {value}",
+            "swarm",
+            ("demo", "--out", "{t}/demo", "--time-scale", value),
+            "--time-scale",
+        )
+        for value in ("nan", "0", "-1", "inf")
+    ],
+    Case("demo: --seed -1", "swarm", ("demo", "--out", "{t}/demo", "--seed", "-1"), "--seed"),
     Case("no command", "swarm", (), "(?i)command"),
     Case("unknown command", "swarm", ("fly",), "fly"),
     # swarm router, swarm deploy certs, the emitter's credential.
