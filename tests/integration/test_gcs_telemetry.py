@@ -97,7 +97,11 @@ def test_a_ground_station_sees_every_drone_where_its_log_says(
         system = drone + 1
         entries = el.read_log(mission / "results" / "logs" / f"drone-{drone}.jsonl")
         track = [p.pos_enu_m for p in el.entries_of(entries, el.Position)]
-        shown = [p.record.pos_enu_m for p in entries if _disclosed(entries, p, waypoints)]
+        shown = [
+            e.record.pos_enu_m
+            for e in entries
+            if isinstance(e.record, el.Position) and _disclosed(entries, e, waypoints)
+        ]
         positions = listener.of("GLOBAL_POSITION_INT", system)
         assert len(positions) > 10 and len(track) > 2
         heard = [
