@@ -351,14 +351,13 @@ class Swarm:
 
     def _start_outsider(self, attack: Attack) -> Child:
         s = self.spec
-        tls_dir: Path | None = getattr(s, "tls_dir", None)  # `swarm run --tls`
         argv = outsider_argv(
             s.python,
             attack,
             manifest=s.manifest_path,
             log_dir=s.log_dir,
             transport=self._transport_flags(None),
-            tls_ca=None if tls_dir is None else tls_dir / "ca.pem",
+            tls_ca=None if s.tls_dir is None else s.tls_dir / "ca.pem",
         )
         clear_stale(s.log_dir, attack)
         name = f"outsider-{attack.label}"

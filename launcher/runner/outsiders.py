@@ -3,11 +3,12 @@
 Each `adversary.outsider_schedule.Attack` is one `swarm-adversary outsider` child,
 started before the drones (it is on the network first) with the run's transport
 flags and nothing else: it holds no clue, no key and no certificate, so it is not
-given the run's `--zenoh-config` either (that file may hold credentials). Under TLS it is told the CA certificate,
-which is public, and presents none. It writes its stats to `logs/outsider-<name>.json`
-when the launcher stops it (SIGTERM), and a sniffer its records to
-`logs/outsider-<name>.jsonl`; `outsider_reports` reads the stats back for summary.json
-(`outsider_attacks`; `outsiders` there is what the drones refused from outsiders).
+given the run's `--zenoh-config` either (that file may hold credentials). Under TLS
+it is told the CA certificate, which is public, and presents none. It writes its
+stats to `logs/outsider-<name>.json` when the launcher stops it (SIGTERM), and a
+sniffer its records to `logs/outsider-<name>.jsonl`; `outsider_reports` reads the
+stats back for summary.json (`outsider_attacks`; `outsiders` there is what the
+drones refused from outsiders).
 """
 
 from __future__ import annotations
