@@ -113,11 +113,10 @@ class Eavesdropper:
 
     def _rf(self, payload: bytes, t_s: float) -> dict[str, Any]:
         try:
-            decoded: Any = rf.decode(payload)
+            e = rf.decode(payload).emitter
         except rf.RFFormatError as err:
             self.undecoded["rf"] += 1
             return {"undecoded": f"rf: {err}"}
-        e: rf.Emitter = getattr(decoded, "emitter", decoded)  # a signed RFMessage, or not
         return {"emitter": {"id": e.emitter_id, "kind": e.kind, "on": e.on, "range_m": e.range_m}}
 
     def leaks(self) -> list[dict[str, Any]]:

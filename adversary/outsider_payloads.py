@@ -17,10 +17,9 @@ Every builder takes a `random.Random` the caller seeded, so a run can be repeate
 
 from __future__ import annotations
 
-import inspect
 import random
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
 import msgpack
 
@@ -203,17 +202,12 @@ def emitter(
 
 
 def _encode(e: rf.Emitter, rng: random.Random, sent_s: float) -> bytes:
-    """`rf.encode`, in the format of the tree: the RF messages of issue 19 carry a
-    send time, an authorisation and a signature, the older ones none."""
-    encode: Any = rf.encode
-    if "authorisation" not in inspect.signature(encode).parameters:
-        return bytes(encode(e))
-    fake = rng.randbytes(96)
+    """`rf.encode` with a made-up launcher authorisation and a random signature."""
 
     def sign(data: bytes) -> bytes:
         return rng.randbytes(SIGNATURE_BYTES)
 
-    return bytes(encode(e, sent_s=sent_s, authorisation=fake, sign=sign))
+    return rf.encode(e, sent_s=sent_s, authorisation=rng.randbytes(96), sign=sign)
 
 
 def rf_lookalike(rng: random.Random, target: Target, sent_s: float) -> Sample:

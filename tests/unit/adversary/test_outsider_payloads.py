@@ -4,7 +4,6 @@ and what its eavesdropper learns (adversary.eavesdrop). Pure: no sockets, no sle
 from __future__ import annotations
 
 import random
-from typing import Any
 
 import msgpack
 import pytest
@@ -87,8 +86,7 @@ def test_rf_lookalikes_never_decode_as_they_were_built(mission: PlannedMission) 
 
 def test_the_wide_jammer_is_the_one_message_of_the_issue(mission: PlannedMission) -> None:
     key, raw = pay.emitter(random.Random(6), target(mission), "wide_jam", 0, 1.0e9)
-    decoded: Any = rf.decode(raw)
-    e: rf.Emitter = getattr(decoded, "emitter", decoded)  # signed RF messages wrap it
+    e = rf.decode(raw).emitter
     assert e.kind == "jam" and e.range_m == pay.WIDE_RANGE_M and key.endswith("/outsider-jam")
 
 
