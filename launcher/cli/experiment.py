@@ -37,6 +37,8 @@ from launcher.cli.experiment_sim import (
     simulator_study,
     simulator_table,
 )
+from launcher.mission_dir import check_writable
+from launcher.results.save import ResultsNotSavedError
 from launcher.study.campaign import (
     MAX_DRONES,
     MAX_WAYPOINTS,
@@ -184,9 +186,12 @@ def parse_request(args: argparse.Namespace) -> CampaignRequest:
     criteria = tuple(Criterion(value) for value in dict.fromkeys(args.criteria))
     variants = tuple(v for v in Variant if v.criterion in criteria)
     sim_drones = parse_drones(args.sim_drones, flag="--sim-drones") if args.simulate else ()
+    attacks, drones = parse_lambdas(args.lambdas), parse_drones(args.drones)
+    simulator = parse_simulator(args, sim_drones, variants)
+    check_writable(args.out, "--out")  # last, once every flag is good: it makes the directory
     return CampaignRequest(
-        attacks=parse_lambdas(args.lambdas),
-        drones=parse_drones(args.drones),
+        attacks=attacks,
+        drones=drones,
         waypoints=args.waypoints,
         trials=args.trials,
         seed=args.seed,
@@ -194,7 +199,7 @@ def parse_request(args: argparse.Namespace) -> CampaignRequest:
         criteria=criteria,
         confidence=args.confidence,
         out=args.out,
-        simulator=parse_simulator(args, sim_drones, variants),
+        simulator=simulator,
     )
 
 
@@ -324,10 +329,12 @@ def run_campaign(args: argparse.Namespace) -> int:
             )
             series += found
             parameters["simulator"] = simulator_parameters(simulator, points)
-    request.out.mkdir(parents=True, exist_ok=True)
-    plot_campaign(series, request.out / "campaign.png", title=_title(request))
-    write_csv(series, request.out / "campaign.csv")
-    write_json(series, parameters, request.out / "campaign.json")
+    try:  # the data before the picture: a full disk must not lose hours of trials
+        write_json(series, parameters, request.out / "campaign.json")
+        write_csv(series, request.out / "campaign.csv")
+        plot_campaign(series, request.out / "campaign.png", title=_title(request))
+    except OSError as err:
+        raise ResultsNotSavedError(f"--out {request.out}: {err.strerror or err}") from None
     _print_summary(series, request)
     return 0
 

@@ -353,6 +353,27 @@ LAUNCHER_CASES: list[Case] = [
         for value in ("nan", "0", "-1", "inf")
     ],
     Case("demo: --seed -1", "swarm", ("demo", "--out", "{t}/demo", "--seed", "-1"), "--seed"),
+    *[
+        Case(
+            f"experiment: {' '.join(extra)}",
+            "swarm",
+            ("experiment", "campaign", "--trials", "10", "--out", "{t}/ex", *extra),
+            says,
+            side_file("afile", b"x"),
+        )
+        for extra, says in [
+            (("--lambdas", "nan,1"), "--lambdas"),
+            (("--lambdas", "1"), "--lambdas"),
+            (("--trials", "0"), "--trials"),
+            (("--waypoints", "0"), "--waypoints"),
+            (("--seed", "-1"), "--seed"),
+            (("--confidence", "nan"), "--confidence"),
+            (("--drones", "5:10:0"), "--drones"),
+            (("--simulate", "--sim-radius", "nan"), "--sim-radius"),
+            (("--out", "{t}/afile"), "--out"),
+            (("--out", "{t}/afile/below"), "--out"),
+        ]
+    ],
     Case("no command", "swarm", (), "(?i)command"),
     Case("unknown command", "swarm", ("fly",), "fly"),
     # swarm router, swarm deploy certs, the emitter's credential.
