@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -38,6 +39,7 @@ from adversary.emitter import load_emitters
 from launcher.cli import run as run_cli
 from launcher.deploy.docker import DeployError, docker_missing
 from launcher.deploy.image import ensure_image
+from launcher.mission_dir import check_writable
 from launcher.runner import compose as compose_file
 from launcher.runner.faults import load_schedule
 from swarmd.config import to_mapping
@@ -120,10 +122,23 @@ def _compose(args: argparse.Namespace) -> int:
     plan = compose_file.ComposePlan.create(
         spec, manifest, schedule, image=args.image or compose_file.default_image()
     )
-    out = compose_file.write(plan, args.out)
+    out = _write_compose(plan, args.out)
     print(f"compose file: {out}")
     print(f"run it:       {' '.join(compose_file.up_command(out))}")
     return 0
+
+
+def _write_compose(plan: compose_file.ComposePlan, out: Path | None) -> Path:
+    """`compose_file.write`, its directories proven writable first; on a failed write
+    (a full disk) the clue copies it staged are removed, and one ConfigError says why."""
+    folder = (out or plan.default_path()).resolve().parent
+    check_writable(folder, "--out directory")
+    check_writable(plan.spec.log_dir, "results directory")  # the containers' empty logs
+    try:
+        return compose_file.write(plan, out)
+    except OSError as err:
+        shutil.rmtree(folder / "secrets", ignore_errors=True)  # private keys: none half-left
+        raise ConfigError(f"cannot write the compose files in {folder}: {err.strerror}") from None
 
 
 def _certs(args: argparse.Namespace) -> int:

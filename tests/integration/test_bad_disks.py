@@ -139,3 +139,16 @@ def test_a_full_disk_at_plot_time_keeps_the_summary(
     assert results == ["summary.json"]  # no half-written plot, no temporary file
     summary = json.loads((mission / "results" / "summary.json").read_text())
     assert summary["success"] and summary["plot"] is None
+
+
+def test_a_compose_file_on_a_full_disk_leaves_no_clue_copy(
+    tmp_path: Path, mounts: list[Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    mission = tmp_path / "m"
+    assert _plan(mission) == 0
+    disk = _tiny(mounts, tmp_path / "disk", "size=12k")
+    capsys.readouterr()
+    argv = ["deploy", "compose", str(mission), "--no-tls", "--out", str(disk / "c.yml")]
+    assert swarm(argv) == 2
+    assert "No space left on device" in _one_error_line(capsys.readouterr().err)
+    assert list(disk.iterdir()) == []  # no secrets/ with private keys in it

@@ -342,6 +342,13 @@ LAUNCHER_CASES: list[Case] = [
         ("deploy", "compose", "{m}", "--out", "{t}"),
         "--out",
     ),
+    Case(
+        "deploy compose: --out below a file",
+        "swarm",
+        ("deploy", "compose", "{m}", "--out", "{t}/afile/c.yml"),
+        "cannot write there",
+        side_file("afile", b"x"),
+    ),
     Case("demo: --time-scale x", "swarm", ("demo", "--time-scale", "x"), "--time-scale"),
     *[
         Case(
