@@ -322,6 +322,8 @@ LAUNCHER_CASES: list[Case] = [
         ),
         "--containers|ardupilot",
     ),
+    Case("run: --tls with --no-tls", "swarm", ("run", "{m}", "--tls", "--no-tls"), "contradict"),
+    Case("run: --tls with peers", "swarm", ("run", "{m}", "--tls", "--topology", "peer"), "--tls"),
     # swarm sim, deploy, demo, experiment: flags.
     *[
         Case(f"sim: {flag} {value}", "swarm", ("sim", "{m}", flag, value), re.escape(flag))
