@@ -173,7 +173,7 @@ def _as_run_flags(args: argparse.Namespace) -> argparse.Namespace:
     flags = parser.parse_args([str(args.mission)])
     for name, value in vars(args).items():
         setattr(flags, name, value)
-    flags.tls = not args.no_tls  # a compose file is for containers: TLS unless told not
+    flags.containers = True  # a compose file is for containers: TLS unless --no-tls, their wait
     return flags
 
 

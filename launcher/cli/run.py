@@ -91,7 +91,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="test aid: every drone loses this seeded fraction of the frames it receives",
     )
     parser.add_argument(
-        "--start-wait", type=float, help="wall s the drones wait for each other (default 30+N/2)"
+        "--start-wait",
+        type=float,
+        help="wall s to wait for the roster (30+N/2, containers 120+N/2)",
     )
     parser.add_argument("--lease", type=float, default=1.0, help="zenoh link lease, wall s")
     parser.add_argument("--timeout", type=float, help="wall s before the run is stopped")
@@ -186,7 +188,7 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         from_step=args.from_step,
         topology=args.topology,
         time_scale=args.time_scale,
-        start_wait_s=args.start_wait if args.start_wait is not None else 30.0 + n / 2,
+        start_wait_s=args.start_wait if args.start_wait is not None else _start_wait_s(args, n),
         lease_s=args.lease,
         seed=args.seed,
         zenoh_config=args.zenoh_config.resolve() if args.zenoh_config else None,
@@ -195,6 +197,13 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         test_drop_fraction=test_drop,
         tls_dir=tls_dir,
     )
+
+
+def _start_wait_s(args: argparse.Namespace, n: int) -> float:
+    """The drones' default roster wait: 30 + n/2 s; 120 + n/2 s in containers, which a
+    loaded host was seen to start up to 97 s apart (a drone starts as soon as the whole
+    roster is up, so a longer wait costs nothing when they come up together)."""
+    return (120.0 if getattr(args, "containers", False) else 30.0) + n / 2
 
 
 def mission_tls(
