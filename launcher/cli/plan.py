@@ -7,10 +7,11 @@ import contextlib
 import json
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from launcher.planning.output import check_out_dir, write_mission
-from launcher.planning.plan import PlanRequest, plan_mission
+from launcher.planning.plan import PlannedMission, PlanRequest, plan_mission
 from swarmd.codec_fields import MAX_DRONES
 from swarmd.config import comma_floats
 from swarmd.errors import ConfigError
@@ -66,15 +67,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         check_out_dir(args.out, force=args.force)  # before the planning work, not after
         planned = plan_mission(request)
-        write_mission(args.out, planned)  # all or nothing (launcher.planning.output)
+        issue_pki = _issue_certificates(planned) if args.tls else None
+        write_mission(args.out, planned, extra=issue_pki)  # all or nothing, the PKI included
     except BaseException:
         if not existed:
             with contextlib.suppress(OSError):
                 args.out.rmdir()  # the empty directory the checks made, and only that
         raise
     m = planned.manifest
-    if args.tls:
-        _issue_certificates(args.out, m.mission_id, m.drones)
     print(
         f"planned mission {m.mission_id}: n={m.drones} d={m.dim} K={m.waypoints} "
         f"f={m.fault_budget} m*={m.m_star} T={m.threshold} τ={m.tolerance_m:.2f} m "
@@ -83,15 +83,18 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _issue_certificates(out: Path, mission_id: str, drones: int) -> None:
-    """A fresh CA and certificates (router, launcher, drones) for the new mission;
+def _issue_certificates(planned: PlannedMission) -> Callable[[Path], None]:
+    """What issues a fresh CA and certificates (router, launcher, drones) for the new
+    mission into its stage's tls/, which then replaces a replaced mission's old PKI;
     emitters and observers get theirs from `swarm deploy certs` or `swarm run --tls`."""
-    import shutil
 
-    from launcher.deploy import pki
+    def issue(stage: Path) -> None:
+        from launcher.deploy import pki
 
-    shutil.rmtree(out / pki.TLS_DIR, ignore_errors=True)  # a replaced mission's old PKI
-    pki.issue(out / pki.TLS_DIR, mission_id, pki.identities(drones))
+        m = planned.manifest
+        pki.issue(stage / pki.TLS_DIR, m.mission_id, pki.identities(m.drones))
+
+    return issue
 
 
 def request_from_args(args: argparse.Namespace) -> PlanRequest:

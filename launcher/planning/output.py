@@ -5,8 +5,9 @@ half-written one is worse than none: `swarm plan` on a full disk used to leave t
 clue files behind with no manifest. `write_mission` therefore stages the whole
 mission in a fresh directory inside `out_dir` (same filesystem, mode 0700), each file
 written atomically, and only once every byte is on disk moves the pieces into place
-by rename (which needs no new space): the clues directory first, the manifest last,
-whose presence marks a complete mission. If anything fails before the moves, the
+by rename (which needs no new space): the clues directory (and a tls/ the caller
+staged, `swarm plan --tls`) first, the manifest last, whose presence marks a complete
+mission. If anything fails before the moves, the
 staging directory is removed and `out_dir` is as it was (an older mission kept under
 `--force` included). The stage lives inside `out_dir`, not beside it, so that `out_dir`
 may be a mount point or a volume.
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 from launcher.mission_dir import check_writable
@@ -44,12 +46,18 @@ def check_out_dir(out_dir: Path, *, force: bool) -> None:
     check_writable(out_dir, "--out")
 
 
-def write_mission(out_dir: Path, planned: PlannedMission) -> None:
-    """Write manifest, clues (0600), truth and the authority key (0600), all or none."""
+def write_mission(
+    out_dir: Path, planned: PlannedMission, *, extra: Callable[[Path], None] | None = None
+) -> None:
+    """Write manifest, clues (0600), truth and the authority key (0600), all or none.
+    `extra(stage)` may add directories of its own to the stage (the mission's PKI,
+    tls/), which then replace their namesakes in `out_dir` with the rest."""
     out_dir.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=out_dir))
     try:
         _write_all(stage, planned)
+        if extra is not None:
+            extra(stage)
         _move_into_place(stage, out_dir)
     except OSError as err:
         raise MissionNotWrittenError(
@@ -76,13 +84,15 @@ def _move_into_place(stage: Path, out_dir: Path) -> None:
     """Renames only. An older mission's manifest goes first, so that the directory
     never looks complete while its clues and manifest disagree."""
     (out_dir / "manifest.json").unlink(missing_ok=True)
-    old_clues = out_dir / "clues"
-    if old_clues.is_dir():
-        old_clues.rename(stage / "old-clues")  # removed with the stage
-    elif old_clues.exists() or old_clues.is_symlink():
-        old_clues.unlink()
-    (stage / "clues").rename(out_dir / "clues")
-    for name in ("truth.json", "authority.json", "manifest.json"):
+    files = ("truth.json", "authority.json", "manifest.json")
+    for new in sorted(p for p in stage.iterdir() if p.name not in files):
+        old = out_dir / new.name
+        if old.is_dir() and not old.is_symlink():
+            old.rename(stage / f"old-{new.name}")  # removed with the stage
+        elif old.exists() or old.is_symlink():
+            old.unlink()
+        new.rename(old)
+    for name in files:
         (stage / name).replace(out_dir / name)
 
 

@@ -152,3 +152,13 @@ def test_a_compose_file_on_a_full_disk_leaves_no_clue_copy(
     assert swarm(argv) == 2
     assert "No space left on device" in _one_error_line(capsys.readouterr().err)
     assert list(disk.iterdir()) == []  # no secrets/ with private keys in it
+
+
+def test_plan_with_its_pki_on_a_full_disk_leaves_nothing(
+    tmp_path: Path, mounts: list[Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    disk = _tiny(mounts, tmp_path / "disk")  # the mission fits, its certificates do not
+    argv = ["plan", "--out", str(disk / "m"), "--drones", "7", "--dim", "2", "--tls"]
+    assert swarm([*argv, "--waypoints", "2"]) == 2
+    assert "No space left on device" in _one_error_line(capsys.readouterr().err)
+    assert list(disk.iterdir()) == []

@@ -114,3 +114,31 @@ def test_check_out_dir_refuses_a_file_and_an_existing_mission(
     check_out_dir(tmp_path / "m", force=True)
     with pytest.raises(ConfigError, match="cannot write there"):
         check_out_dir(a_file / "below", force=False)
+
+
+def test_what_the_caller_stages_moves_in_with_the_rest_or_not_at_all(
+    tmp_path: Path, planned: PlannedMission, other: PlannedMission
+) -> None:
+    def pki(stage: Path) -> None:
+        (stage / "tls").mkdir()
+        (stage / "tls" / "ca.pem").write_text(planned.manifest.mission_id)
+
+    write_mission(tmp_path, other, extra=pki)
+    before = _listing(tmp_path)
+
+    def full(stage: Path) -> None:
+        (stage / "tls").mkdir()
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(MissionNotWrittenError):
+        write_mission(tmp_path, planned, extra=full)
+    assert _listing(tmp_path) == before  # the older mission and its PKI, whole
+    write_mission(tmp_path, planned, extra=pki)
+    assert (tmp_path / "tls" / "ca.pem").read_text() == planned.manifest.mission_id
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "authority.json",
+        "clues",
+        "manifest.json",
+        "tls",
+        "truth.json",
+    ]
