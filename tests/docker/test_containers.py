@@ -54,7 +54,8 @@ def test_nine_drones_with_two_zombies_fly_as_they_do_locally(
     addresses = [p["addresses"][0] for p in drones]
     assert len(set(addresses)) == 9  # each drone its own host on the project network
     assert (mission / "results" / "mission.png").stat().st_size > 10_000
-    assert "router listening on" in (mission / "results" / "logs" / "router.out").read_text()
+    # TLS by default: the router listened on tls/ only, and every drone got through it.
+    assert "router listening on tls/" in (mission / "results" / "logs" / "router.out").read_text()
     assert (mission / "deploy" / "docker-compose.yml").is_file()
     assert not (mission / "deploy" / "secrets").exists()  # the clue copies went with the run
 
@@ -84,10 +85,13 @@ def test_each_drone_reads_its_own_clue_alone_and_sigterm_tears_down(
                               capture_output=True, text=True, check=True)  # fmt: skip
         return done.stdout.strip()
 
-    assert inside("drone-3", "ls", "/run/secrets") == "drone-3-clue"
+    # Its clue and its own TLS identity (TLS is the containers' default), nobody else's.
+    secrets = inside("drone-3", "ls", "/run/secrets").split()
+    assert secrets == ["ca.pem", "drone-3-clue", "drone-3.key", "drone-3.pem"]
     assert inside("drone-3", "id", "-u") != "0"
     assert json.loads(inside("drone-3", "cat", "/run/secrets/drone-3-clue"))["drone_id"] == 3
-    assert inside("router", "sh", "-c", "ls /run/secrets 2>/dev/null || true") == ""
+    assert inside("drone-3", "stat", "-c", "%a", "/run/secrets/drone-3.key") == "400"
+    assert inside("router", "ls", "/run/secrets").split() == ["ca.pem", "router.key", "router.pem"]
     assert "drone-3.jsonl" in inside("drone-3", "ls", "/logs")
     assert inside("drone-4", "ls", "/logs") == "drone-4.jsonl"  # no other drone's log
 
