@@ -79,6 +79,7 @@ from swarmd.codec_fields import (
 )
 from swarmd.core.messages import (
     NONCE_BYTES,
+    Ask,
     DroneId,
     Evidence,
     Header,
@@ -365,7 +366,8 @@ def open_proof(evidence: Evidence, decoder: Decoder) -> tuple[Message, Message]:
     Byte difference is the right test: encoding is canonical and Ed25519 signing is
     deterministic, so an honest drone's resend is byte-identical, and only the holder
     of the key can make a second valid envelope. Evidence itself is never the subject
-    of a proof, because an honest drone may publish several in one step.
+    of a proof, because an honest drone may publish several in one step, and neither
+    is an Ask, which a drone repeats with what it still lacks.
 
     Raises PeerMisbehaved(evidence sender, reason) if the proof does not hold, and
     ValueError unless the evidence holds exactly two envelopes.
@@ -373,7 +375,7 @@ def open_proof(evidence: Evidence, decoder: Decoder) -> tuple[Message, Message]:
     if len(evidence.envelopes) != 2:
         raise ValueError("an equivocation proof carries exactly two envelopes")
     first, second = (_open(evidence, e, decoder) for e in evidence.envelopes)
-    same_slot = _slot(first) == _slot(second)
+    same_slot = _slot(first) == _slot(second) and not isinstance(first, Ask)
     if not same_slot or evidence.envelopes[0] == evidence.envelopes[1]:
         raise PeerMisbehaved(evidence.header.sender, Reason.EVIDENCE_NOT_CONFLICT)
     return first, second

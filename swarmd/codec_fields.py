@@ -16,9 +16,11 @@ from typing import NamedTuple, NoReturn, assert_never, cast
 
 from swarmd.core.messages import (
     DIGEST_BYTES,
+    FROZEN_DIGEST_BYTES,
     NONCE_BYTES,
     SEEN_ENTRY_BYTES,
     Abstain,
+    Ask,
     Commit,
     Decide,
     DroneId,
@@ -131,6 +133,18 @@ class Rules:
         self.ids(value[::SEEN_ENTRY_BYTES])
         return value
 
+    def bitmap(self, value: object) -> bytes:
+        """`value` if it is an `id_bitmap` of roster ids: no bit at or past the roster
+        size, and no trailing zero byte (so one set has one encoding)."""
+        if type(value) is not bytes:
+            reject(Reason.WRONG_TYPE)
+        size = (self.roster + 7) // 8
+        if len(value) > size or (value and value[-1] == 0):
+            reject(Reason.BAD_FIELD)
+        if len(value) == size and self.roster % 8 and value[-1] >> (self.roster % 8):
+            reject(Reason.BAD_FIELD)  # a bit past the last roster id
+        return value
+
     def ids(self, value: object) -> bytes:
         """`value` if it is a bin of distinct roster ids, one byte each."""
         # Id lists travel as bin, one byte per id (MAX_DRONES = 256): every check below
@@ -160,7 +174,11 @@ def _commit(header: Header, body: Body, rules: Rules) -> Commit:
 
 
 def _reveal(header: Header, body: Body, rules: Rules) -> Reveal:
-    return Reveal(header, rules.vector(body["p"]), blob(body["n"], rules.nonce_sizes))
+    position, nonce = rules.vector(body["p"]), blob(body["n"], rules.nonce_sizes)
+    frozen, digest = rules.bitmap(body["c"]), blob(body["x"], (0, FROZEN_DIGEST_BYTES))
+    if bool(frozen) != bool(digest):
+        reject(Reason.BAD_FIELD)  # a commit set and its digest come together or not at all
+    return Reveal(header, position, nonce, frozen, digest)
 
 
 def _withdraw(header: Header, body: Body, rules: Rules) -> Withdraw:
@@ -193,6 +211,12 @@ def _evidence(header: Header, body: Body, rules: Rules) -> Evidence:
     return Evidence(header, accused, envelopes)
 
 
+def _ask(header: Header, body: Body, rules: Rules) -> Ask:
+    reveals, decides = body["r"], body["d"]
+    ids = cast(tuple[DroneId, ...], tuple(rules.ids(reveals)))
+    return Ask(header, ids, cast(tuple[DroneId, ...], tuple(rules.ids(decides))))
+
+
 class Schema(NamedTuple):
     keys: tuple[str, ...]  # in wire order; `encode` writes them in exactly this order
     build: Callable[[Header, Body, Rules], Message]
@@ -200,11 +224,12 @@ class Schema(NamedTuple):
 
 SCHEMAS: dict[MessageKind, Schema] = {
     MessageKind.COMMIT: Schema(("h",), _commit),
-    MessageKind.REVEAL: Schema(("p", "n"), _reveal),
+    MessageKind.REVEAL: Schema(("p", "n", "c", "x"), _reveal),
     MessageKind.WITHDRAW: Schema(("r",), _withdraw),
     MessageKind.DECIDE: Schema(("q", "i", "o", "s"), _decide),
     MessageKind.ABSTAIN: Schema(("r",), _abstain),
     MessageKind.EVIDENCE: Schema(("a", "e"), _evidence),
+    MessageKind.ASK: Schema(("r", "d"), _ask),
 }
 
 
@@ -215,7 +240,12 @@ def wire_body(message: Message) -> Body:
         case Commit():
             return {"h": bytes(message.digest)}
         case Reveal():
-            return {"p": _floats(message.pos_enu_m), "n": bytes(message.nonce)}
+            return {
+                "p": _floats(message.pos_enu_m),
+                "n": bytes(message.nonce),
+                "c": bytes(message.frozen),
+                "x": bytes(message.frozen_digest),
+            }
         case Withdraw() | Abstain():
             return {"r": message.reason}
         case Decide():
@@ -227,6 +257,8 @@ def wire_body(message: Message) -> Body:
             }
         case Evidence():
             return {"a": index(message.accused), "e": [bytes(e) for e in message.envelopes]}
+        case Ask():
+            return {"r": _ids(message.reveals), "d": _ids(message.decides)}
         case _:
             assert_never(message)
 

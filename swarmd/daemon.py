@@ -25,7 +25,10 @@ next thing falls due, never longer than MAX_WAIT_S, so a signal is seen promptly
 Before the mission starts the daemon waits (wall seconds) until every roster
 member's liveliness token is present or `start_wait_s` passes; samples that arrive
 meanwhile are held by the intake and fed after `Node.start`. After DONE or ABORTED it lingers
-`linger_s` (wall) so its last messages get out, then returns. The bus is closed on
+`linger_s` (wall) so its last messages get out, then returns. A drone that finished on a
+decision of its own lingers longer, still answering for the final step (asks and
+abstentions, `swarmd.core.recovery`): until every other live member has published its
+decision of that step, or `answer_window_s` (mission) has passed. The bus is closed on
 every way out, exceptions included.
 """
 
@@ -58,8 +61,8 @@ from swarmd.eventlog import EventLog
 from swarmd.hooks import HookOutput, OutgoingHook, Post, WakeAfter
 from swarmd.intake import DeliberateLoss, Intake
 from swarmd.mission import Clue, Manifest, protocol_params
-from swarmd.rfenv import RFEnvironment
 from swarmd.replays import Copies
+from swarmd.rfenv import RFEnvironment
 from swarmd.transport import keys
 from swarmd.transport.base import Bus
 from swarmd.vehicle.autopilot import AutopilotVehicle
@@ -96,6 +99,9 @@ class DaemonConfig:
     time_scale: float = 1.0
     start_wait_s: float = 30.0  # wall
     linger_s: float = 1.0  # wall
+    # Mission seconds a finished drone keeps answering for the final step (None: one
+    # more full attempt's deadlines, `answer_window_s`).
+    answer_window_s: float | None = None
     telemetry_period_s: float | None = 0.25  # wall; None: no telemetry (the simulator)
     test_drop: DeliberateLoss | None = None  # a test aid: the intake loses frames on purpose
 
@@ -167,6 +173,7 @@ class Daemon:
         self.t0: float | None = None
         self.status: ExitStatus | None = None
         self._linger_until = 0.0
+        self._answer_until = 0.0  # mission time: answering for the final step until then
         self._timers: list[_Timer] = []
         self._seq = itertools.count()
         self._alive: frozenset[DroneId] = frozenset()
@@ -215,6 +222,9 @@ class Daemon:
                 self._start(wall, waited)
             return None
         if self.status is not None:
+            if self._answering(wall):
+                self._receive_all(self.bus.drain(), self.mission_time(wall))
+                return None
             self.bus.drain()  # lingering: our last messages are going out; theirs are moot
             return self.status if wall >= self._linger_until else None
         now = self.mission_time(wall)
@@ -341,6 +351,29 @@ class Daemon:
             self.status = ExitStatus(EXIT_ABORTED, f"vehicle {fault.kind}: {fault.reason}")
         if self.status is not None:
             self._linger_until = wall + self.config.linger_s
+            self._answer_until = self.mission_time(wall) + self.answer_window_s
+
+    @property
+    def answer_window_s(self) -> float:
+        """How long a finished drone answers for the final step: the configured window,
+        or long enough for a peer's one more attempt (commit, reveal and decide
+        deadlines and the hold between attempts)."""
+        if self.config.answer_window_s is not None:
+            return self.config.answer_window_s
+        p = self.node.params
+        return p.commit_timeout_s + p.reveal_timeout_s + p.decide_timeout_s + p.retry_hold_s
+
+    def _answering(self, wall: float) -> bool:
+        """Whether we still answer for the final step: we finished on our own decision,
+        the window is open, and some live member has not published its decision."""
+        node = self.node
+        if node.phase is not Phase.DONE or node.left_decision is None:
+            return False
+        if self.mission_time(wall) >= self._answer_until:
+            return False
+        self._check_membership(self.mission_time(wall))
+        others = self._alive - {self.me} - node.excluded
+        return not others <= node.decisions.keys()
 
     def _log_exit(self, status: ExitStatus) -> None:
         record = eventlog.Exit(

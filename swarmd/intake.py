@@ -11,11 +11,12 @@ For one drain, in order:
 2. Set aside by key, before any decoding. A frame for a step the core has finished
    is dropped and counted `stale_step`: nothing the core holds would change. Evidence
    is always decoded (a proof excludes its accused whatever the step), and so are
-   Abstains for the step just left, which make the core send the Decide it held
-   back. Decides for the step just left are held until the drone is at its next
-   point (see "Why the Decides of the step left wait" below). The key is only the
-   sender's claim; an honest sender's is always true, and a frame filed under a
-   wrong key is one its receivers may ignore.
+   Abstains and Asks for the step just left, which make the core send the Decide
+   it held back (or send its Reveal or Decide again). Decides for the step just
+   left are held until the drone is at its next point (see "Why the Decides of the
+   step left wait" below). The key is only the sender's claim; an honest sender's
+   is always true, and a frame filed under a wrong key is one its receivers may
+   ignore.
 3. Defer. Peers' Decides for the current step go in a second batch, after the rest
    of the drain has reached the core: it solves before it adopts anyway, and once
    it has solved and moved on they are Decides of the step it left, which wait.
@@ -56,7 +57,7 @@ from dataclasses import dataclass, field
 
 from swarmd import codec
 from swarmd.core import events as ev
-from swarmd.core.messages import Evidence, Message, MessageKind
+from swarmd.core.messages import DroneId, Evidence, Message, MessageKind
 from swarmd.core.node import Node, Phase
 from swarmd.core.placement import Placement, placement
 from swarmd.core.reasons import Reason
@@ -69,6 +70,7 @@ HELD_PER_SENDER = 16  # early messages held per sender (an honest one has a hand
 _EVIDENCE = keys.phase_segment(MessageKind.EVIDENCE)
 _DECIDE = keys.phase_segment(MessageKind.DECIDE)
 _ABSTAIN = keys.phase_segment(MessageKind.ABSTAIN)
+_ASK = keys.phase_segment(MessageKind.ASK)
 
 Sample = tuple[str, bytes]
 # A drained frame: key, payload, and the (step, phase segment) its key names (None:
@@ -250,8 +252,8 @@ class Intake:
         step, phase = slot
         if step >= node.step:
             return False
-        if step == node.step - 1 and phase == _ABSTAIN:
-            return False  # a peer that found no decision asks for ours (the core decides)
+        if step == node.step - 1 and phase in (_ABSTAIN, _ASK):
+            return False  # a peer asks for our decision or reveal (the core decides)
         if step == node.step - 1 and phase == _DECIDE:
             if not hold_left or node.phase is not Phase.FLY:
                 return False
@@ -259,6 +261,12 @@ class Intake:
                 events.append(ev.Rejected(now, Reason.BUFFER_FULL))
             return True
         self.stale_dropped += 1
+        # Late, but there: a member still at an earlier step is waited for at commit
+        # time (`Node.quiet`). The key's claim is unauthenticated, and it can only make
+        # us wait as we always did.
+        sender = key.rsplit("/", 1)[-1]
+        if sender.isdecimal():
+            node.heard.add(DroneId(int(sender)))
         return True
 
     def _replayed(self, frame: Frame, node: Node) -> bool:

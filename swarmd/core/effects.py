@@ -8,12 +8,13 @@ TRY_ADOPT), are the node's own and are not handled here.
 
 from __future__ import annotations
 
+from collections import Counter
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from swarmd.core import events as ev
-from swarmd.core import evidence
+from swarmd.core import evidence, recovery
 from swarmd.core.decision import StepEnd
 from swarmd.core.messages import (
     NONCE_BYTES,
@@ -69,6 +70,10 @@ def apply(node: Node, effect: Effect, firing: Firing) -> list[ev.Action]:
     if effect is Effect.ABSTAIN:
         abstained = ev.Abstained(node.step, node.attempt, firing.why, *node.solved_with)
         return [ev.Publish(Abstain(own_header(node), firing.why)), abstained]
+    if effect is Effect.ASK:
+        return recovery.ask(node)
+    if effect is Effect.SETTLE_REPORT:
+        return settle_report(node, now)
     return _ending(node, effect, firing)
 
 
@@ -87,6 +92,7 @@ def _ending(node: Node, effect: Effect, firing: Firing) -> list[ev.Action]:
         node.attempt += 1
         node.round = Round(node.step, node.attempt, firing.now)
         node.fixes = []
+        node.quiet -= node.heard  # heard from in this step after all: waited for again
         return []
     if effect is Effect.ABORT:
         reason = f"no decision after {node.attempt + 1} attempts"
@@ -101,6 +107,14 @@ def begin_step(node: Node, now: float) -> list[ev.Action]:
     node.attempt, node.decisions = 0, {}
     node.arrived, node.fixes = False, []
     node.round = Round(node.step, 0, now)
+    # A member we did not hear from in the whole step before (a silent liar, or a drone
+    # gone dark) is not waited for at commit time; it is still a member, and what it
+    # sends before the freeze still counts. Nobody is quiet at the first step.
+    quiet = node.params.roster - node.heard - {node.me}
+    node.quiet = frozenset(quiet) if node.step > 0 else frozenset()
+    node.heard = set()
+    node.answered = Counter({k: n for k, n in node.answered.items() if k[1] >= node.step - 1})
+    node.resent_at = {k: t for k, t in node.resent_at.items() if k[0] >= node.step - 1}
     return [ev.FlyTo(target, node.step)]
 
 
@@ -126,14 +140,30 @@ def withdraw(node: Node, now: float, reason: str) -> list[ev.Action]:
 
 
 def reveal_own(node: Node) -> list[ev.Action]:
-    """Our reveal, unless we withdrew from this attempt."""
+    """Our reveal, unless we withdrew from this attempt. Under commit-reveal it says
+    which commit set we froze, so that peers who lost a commitment can recover it."""
     r = node.round
     if not r.reporting or r.revealed:
         return []
     assert r.own_pos is not None
     r.reveals[node.me] = (r.own_pos, b"")  # our own envelope is the shell's business
     r.revealed = True
-    return [ev.Publish(Reveal(own_header(node), r.own_pos, r.own_nonce))]
+    frozen = recovery.own_frozen(r) if node.params.commit_reveal else (b"", b"")
+    r.own_reveal = Reveal(own_header(node), r.own_pos, r.own_nonce, *frozen)
+    return [ev.Publish(r.own_reveal)]
+
+
+def settle_report(node: Node, now: float) -> list[ev.Action]:
+    """Leaving a step by adoption before our report is out: reveal it if the commit set
+    is frozen (peers that froze with our commitment wait for it), and otherwise
+    withdraw, so that nobody waits for a commitment or reveal that will not come."""
+    r = node.round
+    if r.revealed or node.me in r.withdrawn:
+        return []
+    if r.reporting and r.frozen:
+        return reveal_own(node)
+    r.withdrawn.add(node.me)
+    return [ev.Publish(Withdraw(own_header(node), "adopted"))]
 
 
 def decided(node: Node, end: StepEnd) -> ev.Decided:

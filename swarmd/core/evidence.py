@@ -27,6 +27,9 @@ if TYPE_CHECKING:
     from swarmd.core.node import Node
 
 Slot = tuple[DroneId, int, int, MessageKind]  # sender, step, attempt, kind
+# Never the subject of a proof: a drone may publish several pieces of evidence, and
+# several asks (each naming what it still lacks), in one attempt.
+_UNSLOTTED = frozenset({MessageKind.EVIDENCE, MessageKind.ASK})
 
 
 @dataclass
@@ -57,8 +60,8 @@ def note(
     goes on. `Reason.DUPLICATE`: seen already, drop it. An `Equivocation`: the
     proof, and the message goes no further."""
     kind = kind_of(message)
-    if kind is MessageKind.EVIDENCE:
-        return None  # a drone may publish several pieces of evidence per step
+    if kind in _UNSLOTTED:
+        return None  # a drone may publish several of these per attempt
     h = message.header
     slot = (h.sender, h.step, h.attempt, kind)
     first = records.get(slot)

@@ -23,6 +23,7 @@ NONCE_BYTES = 16
 DIGEST_BYTES = 32
 SEEN_DIGEST_BYTES = 8
 SEEN_ENTRY_BYTES = 1 + SEEN_DIGEST_BYTES  # one `Decide.seen` entry: id byte, digest
+FROZEN_DIGEST_BYTES = 16  # `Reveal.frozen_digest`: binds the commit set a revealer froze
 
 
 class MessageKind(enum.IntEnum):
@@ -34,6 +35,7 @@ class MessageKind(enum.IntEnum):
     DECIDE = 4
     ABSTAIN = 5
     EVIDENCE = 6
+    ASK = 7
 
 
 @dataclass(frozen=True)
@@ -56,12 +58,19 @@ class Commit:
 class Reveal:
     """The measured position. Under commit-reveal it must match the sender's Commit.
 
-    With commit-reveal off (the paper's plain broadcast) the nonce is empty.
+    It also says which commit set its sender froze: `frozen` is a bitmap of the
+    drones whose commitment it held (bit d of byte d // 8), and `frozen_digest` binds
+    those commitments (`frozen_set_digest`). A peer that lost one of them can then
+    accept the matching reveal, once enough revealers vouch that they froze with it
+    (`swarmd.core.vouching`). With commit-reveal off (the paper's plain broadcast)
+    the nonce and both fields are empty.
     """
 
     header: Header
     pos_enu_m: tuple[float, ...]
     nonce: bytes
+    frozen: bytes = b""
+    frozen_digest: bytes = b""
 
 
 @dataclass(frozen=True)
@@ -112,7 +121,18 @@ class Evidence:
     envelopes: tuple[bytes, ...]
 
 
-Message = Commit | Reveal | Withdraw | Decide | Abstain | Evidence
+@dataclass(frozen=True)
+class Ask:
+    """The sender lost messages of this step and attempt, and asks their senders to
+    send them again: the Reveals of `reveals`, the Decides of `decides`. Only what was
+    published already is ever sent again, byte-identical (`swarmd.core.recovery`)."""
+
+    header: Header
+    reveals: tuple[DroneId, ...]
+    decides: tuple[DroneId, ...]
+
+
+Message = Commit | Reveal | Withdraw | Decide | Abstain | Evidence | Ask
 
 KIND_OF: dict[type[Message], MessageKind] = {
     Commit: MessageKind.COMMIT,
@@ -121,6 +141,7 @@ KIND_OF: dict[type[Message], MessageKind] = {
     Decide: MessageKind.DECIDE,
     Abstain: MessageKind.ABSTAIN,
     Evidence: MessageKind.EVIDENCE,
+    Ask: MessageKind.ASK,
 }
 
 
@@ -163,3 +184,26 @@ def seen_pairs(seen: bytes) -> list[tuple[DroneId, bytes]]:
     return [
         (DroneId(seen[i]), seen[i + 1 : i + step]) for i in range(0, len(seen) - step + 1, step)
     ]
+
+
+def id_bitmap(ids: Iterable[DroneId]) -> bytes:
+    """A set of drone ids as a bitmap: bit d % 8 of byte d // 8, no trailing zero bytes."""
+    bits = bytearray()
+    for drone in ids:
+        byte = int(drone) // 8
+        if byte >= len(bits):
+            bits.extend(bytes(byte + 1 - len(bits)))
+        bits[byte] |= 1 << (int(drone) % 8)
+    return bytes(bits)
+
+
+def bitmap_ids(bitmap: bytes) -> list[DroneId]:
+    """The drone ids of an `id_bitmap`, ascending."""
+    return [DroneId(8 * i + b) for i, byte in enumerate(bitmap) for b in range(8) if byte >> b & 1]
+
+
+def frozen_set_digest(commits: dict[DroneId, bytes]) -> bytes:
+    """`Reveal.frozen_digest` of a commit set: SHA-256 over (id byte, commitment) in id
+    order, truncated to FROZEN_DIGEST_BYTES."""
+    joined = b"".join(bytes((int(d),)) + commits[d] for d in sorted(commits))
+    return hashlib.sha256(joined).digest()[:FROZEN_DIGEST_BYTES]

@@ -20,12 +20,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarmd.core import effects, evidence, triggers
+from swarmd.core import effects, evidence, recovery, triggers
 from swarmd.core import events as ev
 from swarmd.core.adoption import adoptable, decisions_needed
 from swarmd.core.decision import OwnDecision, StepEnd, own_decision
 from swarmd.core.geometry import Solution, solve
-from swarmd.core.messages import Abstain, Commit, Decide, DroneId, Message, Reveal, Withdraw
+from swarmd.core.messages import (
+    Abstain,
+    Ask,
+    Commit,
+    Decide,
+    DroneId,
+    Message,
+    Reveal,
+    Withdraw,
+)
 from swarmd.core.params import ProtocolParams
 from swarmd.core.phases import (
     TERMINAL,
@@ -80,6 +89,15 @@ class Node:
     records: dict[evidence.Slot, evidence.Record] = field(default_factory=dict)
     arrived: bool = False  # at this step's target
     solved_with: tuple[ev.Reports, int] = ((), 0)  # last solve's reports and threshold
+    # Members heard from in this step (any attempt), and those not heard from in the
+    # whole of the step before: the commit wait does not wait for the latter.
+    heard: set[DroneId] = field(default_factory=set)
+    quiet: frozenset[DroneId] = frozenset()
+    # Recovery (swarmd.core.recovery): answers given per (asker, step, attempt), when
+    # each of our messages was last sent again, and counts for the log.
+    answered: Counter[tuple[DroneId, int, int]] = field(default_factory=Counter)
+    resent_at: dict[tuple[int, int, object], float] = field(default_factory=dict)
+    recovery: Counter[str] = field(default_factory=Counter)
     _out: list[ev.Action] = field(default_factory=list)
     _adoption_due: bool = False  # decisions arrived since the last adoption check
     _members_key: tuple[frozenset[DroneId], int] | None = None
@@ -109,7 +127,10 @@ class Node:
         as feeding them one by one would. At n = 100 a phase brings 99 messages, and
         re-checking every condition after each would cost more than the messages."""
         self._out = []
-        if events and self.phase not in TERMINAL:
+        if events and self.phase is Phase.DONE:
+            for event in events:
+                self._answer_finished(event)
+        elif events and self.phase not in TERMINAL:
             for event in events:
                 self._dispatch(event)
             self._poll(events[-1].now)
@@ -159,10 +180,14 @@ class Node:
         if event.relayed:
             return  # only ever evidence
         where = placement(msg, self.step, self.attempt, self.left_decision is not None)
+        if msg.header.step == self.step:
+            self.heard.add(sender)
         if where is Placement.NOW:
             self._route(msg, event)
         elif where is Placement.LEFT and isinstance(msg, Decide):
             self._out += evidence.relay(self, msg)
+        elif where is Placement.LEFT and isinstance(msg, Ask):
+            self._out += recovery.answer(self, msg, event.now)
         elif where is Placement.LEFT:
             self._out += effects.answer(self, msg.header.attempt)  # a peer asks for ours
         elif where is Placement.LATER:
@@ -186,6 +211,25 @@ class Node:
             self._adoption_due = True  # `_poll` looks for a waypoint to adopt
         elif isinstance(msg, Abstain):
             self.round.abstained.add(msg.header.sender)  # our Decide, once made, goes out
+        elif isinstance(msg, Ask):
+            self._out += recovery.answer(self, msg, event.now)
+
+    def _answer_finished(self, event: ev.Event) -> None:
+        """DONE: we still answer for the final step (asks, abstentions), and note who
+        decided it, so the shell knows when nobody can need us any more."""
+        if not isinstance(event, ev.Received) or event.relayed:
+            return
+        msg, sender = event.message, event.message.header.sender
+        if msg.header.step != self.step or sender == self.me or sender in self.excluded:
+            return
+        if evidence.take(self, msg, event.envelope, direct=True) is not None:
+            return  # a duplicate (counted); an equivocation no longer changes anything
+        if isinstance(msg, Ask):
+            self._out += recovery.answer(self, msg, event.now)
+        elif isinstance(msg, Abstain):
+            self._out += effects.answer(self, msg.header.attempt)
+        elif isinstance(msg, Decide):
+            self.decisions[sender] = msg
 
     def _on_reveal(self, msg: Reveal, event: ev.Received) -> None:
         sender, r, commit_reveal = msg.header.sender, self.round, self.params.commit_reveal
@@ -198,7 +242,18 @@ class Node:
                 self._fire(Trigger.FIRST_REVEAL, event.now)
             else:
                 r.freeze(event.now)
-        reason = r.add_reveal(msg, event.envelope, commit_reveal)
+        if commit_reveal:
+            recovery.note_voucher(self, msg)
+        self._accept_reveal(msg, event.envelope)
+        for late, envelope in recovery.vouch(self):
+            self.recovery["commits_vouched"] += 1
+            self._accept_reveal(late, envelope)
+
+    def _accept_reveal(self, msg: Reveal, envelope: bytes) -> None:
+        r, sender = self.round, msg.header.sender
+        reason = r.add_reveal(msg, envelope, self.params.commit_reveal)
+        if reason is Reason.UNCOMMITTED_REVEAL and sender not in r.unvouched:
+            r.unvouched[sender] = (msg, envelope)  # until revealers vouch for its commitment
         if reason is Reason.REVEAL_MISMATCH:
             self._out += evidence.strike(self, sender)
         self._count(reason)
@@ -232,7 +287,9 @@ class Node:
         entry = TRANSITIONS.get((self.phase, trigger))
         if entry is None:
             raise IllegalTransitionError(self.phase, trigger, self.step)
-        self.phase, self.phase_since = entry.next, now
+        self.phase = entry.next
+        if entry.restarts:
+            self.phase_since = now
         firing = effects.Firing(trigger, now, end, why)
         for effect in entry.effects:
             if effect is Effect.SOLVE:

@@ -88,6 +88,7 @@ class Trigger(enum.Enum):
     RETRIES_SPENT = "retries_spent"  # the decide deadline of the last allowed attempt
     HOLD_OVER = "hold_over"  # retry_hold_s passed, at this step's point
     HOLD_OVER_AWAY = "hold_over_away"  # retry_hold_s passed, never arrived
+    ASK_DUE = "ask_due"  # messages of this attempt are missing: ask for them again
 
 
 class Effect(enum.Enum):
@@ -110,13 +111,17 @@ class Effect(enum.Enum):
     FINISH = "finish"  # fly to Q_{K-1}; Finished
     RETRY = "retry"  # attempt + 1, a fresh round
     ABORT = "abort"  # Aborted; fly back to launch
+    ASK = "ask"  # publish an Ask for the reveals or decisions still missing
+    SETTLE_REPORT = "settle_report"  # adopting: reveal if frozen, else withdraw
 
 
 class Transition(NamedTuple):
-    """One entry of the table: the phase that follows, and the effects, in order."""
+    """One entry of the table: the phase that follows, and the effects, in order.
+    `restarts`: whether the phase's clock restarts (an ask is no new phase)."""
 
     next: Phase
     effects: tuple[Effect, ...]
+    restarts: bool = True
 
 
 class IllegalTransitionError(RuntimeError):
@@ -153,11 +158,17 @@ _LAST = (Effect.RECORD_DECISION, Effect.LEAVE_STEP, Effect.SEND_DECIDE, Effect.F
 
 
 def _adoption(phase: Phase) -> dict[tuple[Phase, Trigger], Transition]:
-    """Adopting peers' decisions, which every phase before our own decision allows."""
+    """Adopting peers' decisions, which every phase before our own decision allows;
+    our own report is settled first (revealed or withdrawn), so nobody waits for it."""
     return {
-        (phase, Trigger.ADOPTED): Transition(Phase.FLY, _NEXT),
-        (phase, Trigger.LAST_STEP): Transition(Phase.DONE, _LAST),
+        (phase, Trigger.ADOPTED): Transition(Phase.FLY, (Effect.SETTLE_REPORT, *_NEXT)),
+        (phase, Trigger.LAST_STEP): Transition(Phase.DONE, (Effect.SETTLE_REPORT, *_LAST)),
     }
+
+
+def _asking(phase: Phase) -> dict[tuple[Phase, Trigger], Transition]:
+    """Asking again for what is missing, which changes nothing else."""
+    return {(phase, Trigger.ASK_DUE): Transition(phase, (Effect.ASK,), restarts=False)}
 
 
 TRANSITIONS: dict[tuple[Phase, Trigger], Transition] = {
@@ -170,6 +181,7 @@ TRANSITIONS: dict[tuple[Phase, Trigger], Transition] = {
     (Phase.FLY, Trigger.ADOPTED): Transition(
         Phase.FLY,
         (
+            Effect.SETTLE_REPORT,
             Effect.RECORD_DECISION,
             Effect.RELEASE_DECIDE,
             Effect.LEAVE_STEP,
@@ -179,6 +191,7 @@ TRANSITIONS: dict[tuple[Phase, Trigger], Transition] = {
     (Phase.FLY, Trigger.LAST_STEP): Transition(
         Phase.DONE,
         (
+            Effect.SETTLE_REPORT,
             Effect.RECORD_DECISION,
             Effect.RELEASE_DECIDE,
             Effect.LEAVE_STEP,
@@ -204,6 +217,7 @@ TRANSITIONS: dict[tuple[Phase, Trigger], Transition] = {
         Phase.DECIDE, (Effect.FREEZE, Effect.SOLVE)
     ),
     **_adoption(Phase.REVEAL),
+    **_asking(Phase.REVEAL),
     # DECIDE: solving, then (without a solution) waiting for peers' decisions
     (Phase.DECIDE, Trigger.SOLVED): Transition(Phase.FLY, _NEXT),
     (Phase.DECIDE, Trigger.TOO_FEW_REPORTS): Transition(Phase.DECIDE, (Effect.ABSTAIN,)),
@@ -213,6 +227,7 @@ TRANSITIONS: dict[tuple[Phase, Trigger], Transition] = {
     (Phase.DECIDE, Trigger.DECIDE_DEADLINE): Transition(Phase.HOLD, ()),
     (Phase.DECIDE, Trigger.RETRIES_SPENT): Transition(Phase.ABORTED, (Effect.ABORT,)),
     **_adoption(Phase.DECIDE),
+    **_asking(Phase.DECIDE),
     # HOLD: waiting to retry the step
     (Phase.HOLD, Trigger.HOLD_OVER): Transition(Phase.MEASURE, (Effect.RETRY,)),
     (Phase.HOLD, Trigger.HOLD_OVER_AWAY): Transition(Phase.COMMIT, (Effect.RETRY, Effect.WITHDRAW)),

@@ -10,8 +10,9 @@ exactly the same rule:
   LATER   for the next step, or a later attempt of this one: hold it, and place it
           again once the node has moved on.
   LEFT    for the step just left: a Decide (too late to follow, not to check what
-          it saw for equivocation) or an Abstain (a peer asks for the decision we
-          hold for that step; only while we hold one).
+          it saw for equivocation), an Abstain (a peer asks for the decision we
+          hold for that step; only while we hold one) or an Ask (a peer lost our
+          Reveal or Decide of that step, and asks for it again).
   Reason  drop it, counted by this reason: STALE_STEP (a step or attempt we have
           finished) or FUTURE_STEP (two or more steps ahead: no honest peer is).
 
@@ -23,7 +24,7 @@ from __future__ import annotations
 
 import enum
 
-from swarmd.core.messages import Abstain, Decide, Evidence, Message
+from swarmd.core.messages import Abstain, Ask, Decide, Evidence, Message
 from swarmd.core.reasons import Reason
 
 
@@ -46,7 +47,7 @@ def placement(
     h = message.header
     if isinstance(message, Decide | Evidence) and h.step == step:
         return Placement.NOW
-    if isinstance(message, Decide) and h.step == step - 1:
+    if isinstance(message, Decide | Ask) and h.step == step - 1:
         return Placement.LEFT
     if isinstance(message, Abstain) and h.step == step - 1:
         return Placement.LEFT if holds_left_decision else Reason.STALE_STEP

@@ -6,6 +6,8 @@ refusal is returned as a `Reason`, which the node counts.
 
 from __future__ import annotations
 
+import itertools
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +49,17 @@ class Round:
     _reference: tuple[int, bytes] = (0, b"")
     # Reveals that overtook their own commitment on the network, until it arrives.
     early: dict[DroneId, tuple[Reveal, bytes]] = field(default_factory=dict)
+    own_reveal: Reveal | None = None  # ours as published, for a byte-identical resend
+    # Recovery (swarmd.core.recovery). What each revealer says it froze: (bitmap,
+    # digest); how many of them list each drone outside our own commit set; reveals
+    # whose commitment we lost, until enough revealers vouch for it; and the
+    # commitments so recovered (kept apart: our own `frozen_digest` covers only what
+    # we froze ourselves).
+    vouchers: dict[DroneId, tuple[bytes, bytes]] = field(default_factory=dict)
+    listed: Counter[DroneId] = field(default_factory=Counter)
+    unvouched: dict[DroneId, tuple[Reveal, bytes]] = field(default_factory=dict)
+    vouched: dict[DroneId, bytes] = field(default_factory=dict)
+    asks_sent: Counter[str] = field(default_factory=Counter)  # ours, by phase (≤ MAX_ASKS)
 
     @property
     def frozen(self) -> bool:
@@ -61,7 +74,7 @@ class Round:
     def add_reveal(self, reveal: Reveal, envelope: bytes, commit_reveal: bool) -> Reason | None:
         sender = reveal.header.sender
         if commit_reveal:
-            digest = self.commits.get(sender)
+            digest = self.commits.get(sender) or self.vouched.get(sender)
             if digest is None:
                 return Reason.UNCOMMITTED_REVEAL
             if commitment_digest(reveal.header, reveal.pos_enu_m, reveal.nonce) != digest:
@@ -114,10 +127,13 @@ class Round:
         first one it finds."""
         if not commit_reveal:
             return len(members.difference(self.withdrawn, self.reveals)) > 0
-        if len(self.reveals) >= len(self.commits):
+        if len(self.reveals) >= len(self.commits) + len(self.vouched) and not self.listed:
             return False  # every accepted reveal matches a commitment: none is missing
         reveals, withdrawn = self.reveals, self.withdrawn
-        return any(d not in reveals and d in members and d not in withdrawn for d in self.commits)
+        return any(
+            d not in reveals and d in members and d not in withdrawn
+            for d in itertools.chain(self.commits, self.vouched, self.listed)
+        )
 
     def points(self, excluded: frozenset[DroneId]) -> tuple[list[DroneId], FloatArray]:
         """Reporters (sorted) and their positions, leaving out excluded drones."""

@@ -13,8 +13,10 @@ measuring) and when the commit set froze.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from swarmd.core import recovery
 from swarmd.core.phases import Phase, Trigger
 
 if TYPE_CHECKING:
@@ -23,41 +25,71 @@ if TYPE_CHECKING:
 
 def due(node: Node, now: float) -> Trigger | None:
     """The trigger whose condition holds for `node` at `now` (None: none yet)."""
-    p, r, since = node.params, node.round, node.phase_since
-    if node.phase is Phase.FLY:
-        return Trigger.FLY_DEADLINE if now >= since + p.fly_timeout_s else None
-    if node.phase is Phase.MEASURE:
-        if now < since + p.measure_window_s:
-            return None
-        if not node.fixes:
-            return Trigger.NO_FIX
-        return Trigger.LATE if r.frozen else Trigger.MEASURED  # LATE: frozen without us
-    if node.phase is Phase.COMMIT:
-        if not p.commit_reveal:
-            return Trigger.PLAIN_BROADCAST
-        if not r.awaiting_commits(node.members):
-            return Trigger.COMMITS_IN
-        return Trigger.COMMIT_DEADLINE if now >= r.started_at + p.commit_timeout_s else None
-    if node.phase is Phase.REVEAL:
-        if now >= own_reveal_due(node):
-            return Trigger.REVEAL_DUE
-        if not r.awaiting_reveals(node.members, p.commit_reveal):
-            return Trigger.REVEALS_IN
-        return Trigger.REVEAL_DEADLINE if now >= reveal_deadline(node) else None
-    if node.phase is Phase.DECIDE and now >= since + p.decide_timeout_s:
-        spent = node.attempt >= p.max_retries
-        return Trigger.RETRIES_SPENT if spent else Trigger.DECIDE_DEADLINE
-    if node.phase is Phase.HOLD and now >= since + p.retry_hold_s:
-        return Trigger.HOLD_OVER if node.arrived else Trigger.HOLD_OVER_AWAY
-    return None
+    check = _CHECKS.get(node.phase)
+    return None if check is None else check(node, now)
+
+
+def _fly(node: Node, now: float) -> Trigger | None:
+    return Trigger.FLY_DEADLINE if now >= node.phase_since + node.params.fly_timeout_s else None
+
+
+def _measure(node: Node, now: float) -> Trigger | None:
+    if now < node.phase_since + node.params.measure_window_s:
+        return None
+    if not node.fixes:
+        return Trigger.NO_FIX
+    return Trigger.LATE if node.round.frozen else Trigger.MEASURED  # LATE: frozen without us
+
+
+def _commit(node: Node, now: float) -> Trigger | None:
+    p, r = node.params, node.round
+    if not p.commit_reveal:
+        return Trigger.PLAIN_BROADCAST
+    if not r.awaiting_commits(node.members - node.quiet):
+        return Trigger.COMMITS_IN
+    return Trigger.COMMIT_DEADLINE if now >= r.started_at + p.commit_timeout_s else None
+
+
+def _reveal(node: Node, now: float) -> Trigger | None:
+    if now >= own_reveal_due(node):
+        return Trigger.REVEAL_DUE
+    if not node.round.awaiting_reveals(node.members, node.params.commit_reveal):
+        return Trigger.REVEALS_IN
+    if now >= reveal_deadline(node):
+        return Trigger.REVEAL_DEADLINE
+    return _ask_due(node, now)
+
+
+def _decide(node: Node, now: float) -> Trigger | None:
+    p = node.params
+    if now >= node.phase_since + p.decide_timeout_s:
+        return Trigger.RETRIES_SPENT if node.attempt >= p.max_retries else Trigger.DECIDE_DEADLINE
+    return _ask_due(node, now)
+
+
+def _hold(node: Node, now: float) -> Trigger | None:
+    if now < node.phase_since + node.params.retry_hold_s:
+        return None
+    return Trigger.HOLD_OVER if node.arrived else Trigger.HOLD_OVER_AWAY
+
+
+_CHECKS: dict[Phase, Callable[[Node, float], Trigger | None]] = {
+    Phase.FLY: _fly,
+    Phase.MEASURE: _measure,
+    Phase.COMMIT: _commit,
+    Phase.REVEAL: _reveal,
+    Phase.DECIDE: _decide,
+    Phase.HOLD: _hold,
+}
 
 
 def next_deadline(node: Node) -> float | None:
     """The earliest time at which `due` could return a trigger without any new event
     (None: no deadline, the node waits for events)."""
     p, phase = node.params, node.phase
+    ask_at = recovery.ask_due_at(node) if phase in _ASKING else None
     if phase is Phase.REVEAL:
-        return min(reveal_deadline(node), own_reveal_due(node))
+        return min(reveal_deadline(node), own_reveal_due(node), ask_at or float("inf"))
     if phase is Phase.COMMIT:
         return node.round.started_at + p.commit_timeout_s
     wait = {
@@ -66,7 +98,17 @@ def next_deadline(node: Node) -> float | None:
         Phase.DECIDE: p.decide_timeout_s,
         Phase.HOLD: p.retry_hold_s,
     }.get(phase)
-    return None if wait is None else node.phase_since + wait
+    due = None if wait is None else node.phase_since + wait
+    return min(due, ask_at) if due is not None and ask_at is not None else due
+
+
+_ASKING = frozenset({Phase.REVEAL, Phase.DECIDE})
+
+
+def _ask_due(node: Node, now: float) -> Trigger | None:
+    """ASK_DUE if our next ask for missing messages is due (swarmd.core.recovery)."""
+    at = recovery.ask_due_at(node)
+    return Trigger.ASK_DUE if at is not None and now >= at else None
 
 
 def own_reveal_due(node: Node) -> float:

@@ -173,6 +173,17 @@ def commit_round(node: Node, now: float = 10.0) -> float:
     return now + 3
 
 
+def tick_out(node: Node) -> list[ev.Action]:
+    """Tick at each deadline until the phase changes: asks for missing messages
+    (swarmd.core.recovery) fall due before the phase's own deadline."""
+    start, out = node.phase, []
+    for _ in range(10):
+        out += node.handle(ev.Tick(node.next_deadline() or math.inf))
+        if node.phase is not start:
+            return out
+    raise AssertionError(f"still in {node.phase} after 10 deadlines")
+
+
 def run_until_terminal(node: Node, *, limit: int = 200) -> list[ev.Action]:
     """No peer ever speaks: tick at every deadline, giving fixes whenever it measures."""
     out: list[ev.Action] = []
@@ -301,7 +312,7 @@ def reach_decide(**overrides: Any) -> Node:
     at = commit_round(node)
     node.handle(ev.Tick(at + PARAMS.reveal_delay_s))  # REVEAL_DUE: ours goes out
     node.handle_all([rx(at + 1, reveal(1)), rx(at + 1, reveal(2))])
-    node.handle(ev.Tick(node.next_deadline() or math.inf))  # REVEAL_DEADLINE
+    tick_out(node)  # REVEAL_DEADLINE
     assert phase(node) is Phase.DECIDE and len(node.round.reveals) == 3
     return node
 
@@ -312,7 +323,7 @@ def reach(target: Phase, **overrides: Any) -> Node:
         return reach_decide(**overrides)
     if target is Phase.HOLD:
         node = reach_decide(**overrides)
-        node.handle(ev.Tick(node.next_deadline() or math.inf))  # DECIDE_DEADLINE
+        tick_out(node)  # DECIDE_DEADLINE
         return node
     node = make_node(**overrides)
     if target is not Phase.FLY:
@@ -358,7 +369,7 @@ def scenario_withdrawals_and_deadlines() -> None:
     assert late.round.withdrawn == {ME}
     no_fix = reach(Phase.MEASURE)  # NO_FIX, COMMIT_DEADLINE, then too few reports
     no_fix.handle(ev.Tick(1.0 + PARAMS.measure_window_s))
-    no_fix.handle(ev.Tick(no_fix.next_deadline() or math.inf))  # nobody commits, nor do we
+    tick_out(no_fix)  # nobody commits, nor do we
     assert phase(no_fix) is Phase.DECIDE and no_fix.solved_with[0] == ()
     away = make_node(max_retries=1)  # FLY_DEADLINE ... HOLD_OVER_AWAY ... RETRIES_SPENT
     away.handle(ev.Tick(PARAMS.fly_timeout_s))
@@ -372,7 +383,7 @@ def scenario_first_reveal_hold_over_and_plain_broadcast() -> None:
     node.handle_all([rx(3.0, commit(1)), rx(3.1, reveal(1))])
     assert phase(node) is Phase.REVEAL
     node = reach(Phase.HOLD)  # HOLD_OVER: at the point, so measure again
-    node.handle(ev.Tick(node.next_deadline() or math.inf))
+    tick_out(node)
     assert phase(node) is Phase.MEASURE and node.attempt == 1
     plain = make_node(commit_reveal=False)  # PLAIN_BROADCAST
     measure(plain, 1.0)
@@ -496,7 +507,7 @@ def test_withdrawals_do_not_lower_the_roster_threshold() -> None:
     actions: list[ev.Action] = []
     for sender, pos in zip((3, 4), fake, strict=True):
         actions += node.handle(rx(13.0, reveal(sender, pos=pos)))
-    actions += node.handle(ev.Tick(node.next_deadline() or 20.0))
+    actions += tick_out(node)
     assert node.solved_with[1] == 4  # T_s of the whole live roster
     assert not of_type(actions, ev.Decided)
     assert [a.reason for a in published(actions, Abstain)] == ["not_enough_support"]

@@ -59,13 +59,26 @@ def test_leaving_a_step_records_the_decision_first_and_moves_on() -> None:
     for (phase, trigger), transition in TRANSITIONS.items():
         if trigger not in LEAVING:
             assert Effect.RECORD_DECISION not in transition.effects, (phase, trigger)
+            assert Effect.SETTLE_REPORT not in transition.effects, (phase, trigger)
             continue
-        assert transition.effects[0] is Effect.RECORD_DECISION
+        # Adopting settles our own report first (reveal or withdraw): nobody waits for it.
+        settles = trigger is not Trigger.SOLVED  # a solve comes after our reveal
+        effects = transition.effects
+        assert (effects[0] is Effect.SETTLE_REPORT) == settles, (phase, trigger)
+        assert effects[int(settles)] is Effect.RECORD_DECISION
         assert Effect.LEAVE_STEP in transition.effects
         last = trigger is Trigger.LAST_STEP
         assert (Effect.FINISH in transition.effects) == last
         assert (Effect.SEND_DECIDE in transition.effects) == last  # no next point to wait for
         assert (Effect.NEXT_STEP in transition.effects) == (not last)
+
+
+def test_an_ask_changes_nothing_but_what_is_published() -> None:
+    asks = {key: t for key, t in TRANSITIONS.items() if key[1] is Trigger.ASK_DUE}
+    assert {phase for phase, _ in asks} == {Phase.REVEAL, Phase.DECIDE}
+    for (phase, _), transition in asks.items():
+        assert transition == (phase, (Effect.ASK,), False)  # same phase, its clock running
+    assert all(t.restarts for key, t in TRANSITIONS.items() if key not in asks)
 
 
 def test_the_effects_that_feed_the_node_come_last() -> None:

@@ -1,0 +1,206 @@
+"""Getting lost messages back: vouched commitments, asks and their answers.
+
+A lost message used to be gone for good: the drone that missed a peer's Commit or
+Reveal solved with one report fewer, and at the full fault budget one report is
+often all the margin there is. Two mechanisms bring them back, and neither adds a
+message while nothing is lost.
+
+Commitments are vouched for, never resent. A Commit accepted after our commit set
+froze would let a liar commit once it has seen honest reveals, which is exactly what
+commit-reveal forbids. So every Reveal says which commit set its sender froze (a
+bitmap and a digest over those commitments, `messages.frozen_set_digest`). A reveal
+whose commitment we lost is held (`Round.unvouched`): its own position and nonce
+give the commitment it claims to open, and once f_s + 1 revealers froze with exactly
+that commitment (their digest, recomputed from ours plus the claimed one, matches),
+at least one of them is honest and held it before it froze. That is the guarantee a
+commitment received directly has, so the reveal is accepted like any other.
+
+Reveals and Decides are asked for. A drone that is still missing the reveal of a
+member that committed (by our set, or listed in a revealer's), or the decisions of
+its peers while it waits to adopt, publishes an `Ask` naming them, at most MAX_ASKS
+times an attempt, ASK_SHARE of the phase's deadline apart. The named drones send
+their own message again, byte-identical (encoding is canonical and Ed25519
+deterministic), so it is a duplicate to whoever has it, never an equivocation, and it
+was published already, so an ask reveals nothing before its time. Each drone answers
+one asker at most MAX_ASKS times per step and attempt, and sends one message again at
+most once per RESEND_GAP_S, so a liar's asks cannot make it flood the swarm.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from swarmd.core import events as ev
+from swarmd.core.messages import (
+    Ask,
+    DroneId,
+    Message,
+    MessageKind,
+    Reveal,
+    bitmap_ids,
+    commitment_digest,
+    frozen_set_digest,
+    id_bitmap,
+)
+from swarmd.core.phases import Phase
+from swarmd.core.round import Round, header
+
+if TYPE_CHECKING:
+    from swarmd.core.node import Node
+
+MAX_ASKS = 3  # asks per attempt and phase, and answers per asker, step and attempt
+ASK_SHARE = 0.2  # asks go out this share of the phase's deadline apart (1 s by default)
+RESEND_GAP_S = 0.25  # one message is sent again at most this often (it is broadcast)
+
+
+# ---- commitments, by vouching ---------------------------------------------------------
+
+
+def own_frozen(r: Round) -> tuple[bytes, bytes]:
+    """(bitmap, digest) of the commit set we froze, for our Reveal."""
+    return id_bitmap(r.commits), frozen_set_digest(r.commits)
+
+
+def note_voucher(node: Node, reveal: Reveal) -> None:
+    """Remember what the sender of `reveal` froze, and whom it lists that we lack."""
+    r = node.round
+    if not reveal.frozen or reveal.header.sender in r.vouchers:
+        return
+    r.vouchers[reveal.header.sender] = (reveal.frozen, reveal.frozen_digest)
+    if reveal.frozen != _own_bitmap(r):
+        for drone in bitmap_ids(reveal.frozen):
+            if drone not in r.commits and drone != node.me:
+                r.listed[drone] += 1
+
+
+def vouch(node: Node) -> list[tuple[Reveal, bytes]]:
+    """The held reveals that enough revealers now vouch for: their commitments move to
+    `Round.vouched`, and the reveals are returned for the node to accept."""
+    r = node.round
+    if not r.unvouched:
+        return []
+    claimed = {
+        sender: commitment_digest(reveal.header, reveal.pos_enu_m, reveal.nonce)
+        for sender, (reveal, _) in r.unvouched.items()
+    }
+    known = {**r.commits, **r.vouched, **claimed}
+    support = dict.fromkeys(claimed, 0)
+    for voucher, (bitmap, digest) in r.vouchers.items():
+        if voucher in node.excluded:
+            continue
+        listed = bitmap_ids(bitmap)
+        named = [d for d in listed if d in support]
+        if not named or any(d not in known for d in listed):
+            continue  # vouches for none of them, or we cannot check it yet
+        if frozen_set_digest({d: known[d] for d in listed}) == digest:
+            for drone in named:
+                support[drone] += 1
+    needed = node.params.fault_budget_at(node.step, len(node.members)) + 1
+    accepted = []
+    for drone, count in support.items():
+        if count >= needed:
+            r.vouched[drone] = claimed[drone]
+            accepted.append(r.unvouched.pop(drone))
+    return accepted
+
+
+def _own_bitmap(r: Round) -> bytes:
+    # Most revealers froze exactly what we froze: one comparison says so.
+    return id_bitmap(r.commits)
+
+
+# ---- asks -----------------------------------------------------------------------------
+
+
+def missing(node: Node) -> tuple[tuple[DroneId, ...], tuple[DroneId, ...]]:
+    """(reveals, decides) we would ask for now: in REVEAL, the reveals of committed
+    members we lack; in DECIDE, the decisions of members that neither decided to our
+    knowledge nor abstained. Empty outside those phases, in plain mode's REVEAL (whose
+    collection waits for members still flying), and before our own reveal is out."""
+    r, members = node.round, node.members
+    if node.phase is Phase.REVEAL and node.params.commit_reveal and r.frozen:
+        if r.reporting and not r.revealed:
+            return (), ()
+        committed = set(r.commits) | set(r.vouched) | set(r.listed)
+        lacking = committed - set(r.reveals) - set(r.unvouched) - r.withdrawn
+        return tuple(sorted(d for d in lacking if d in members and d != node.me)), ()
+    if node.phase is Phase.DECIDE:
+        unheard = members - set(node.decisions) - r.abstained - {node.me}
+        return (), tuple(sorted(unheard))
+    return (), ()
+
+
+def ask_due_at(node: Node) -> float | None:
+    """When our next ask is due (None: none is, nothing is missing or all are out)."""
+    r, p = node.round, node.params
+    sent = r.asks_sent[node.phase.value]
+    if sent >= MAX_ASKS:
+        return None
+    if node.phase is Phase.REVEAL and r.frozen_at is not None:
+        start, gap = r.frozen_at + p.reveal_delay_s, ASK_SHARE * p.reveal_timeout_s
+    elif node.phase is Phase.DECIDE:
+        start, gap = node.phase_since, ASK_SHARE * p.decide_timeout_s
+    else:
+        return None
+    reveals, decides = missing(node)
+    return start + gap * (sent + 1) if reveals or decides else None
+
+
+def ask(node: Node) -> list[ev.Action]:
+    """Our Ask for what is missing now (nothing if nothing is)."""
+    reveals, decides = missing(node)
+    if not reveals and not decides:
+        return []
+    asking_in = node.phase.value
+    node.round.asks_sent[asking_in] += 1
+    node.recovery["asks_sent"] += 1
+    h = header(node.params.mission_id, node.step, node.attempt, node.me)
+    return [ev.Publish(Ask(h, reveals, decides))]
+
+
+# ---- answers --------------------------------------------------------------------------
+
+
+def answer(node: Node, request: Ask, now: float) -> list[ev.Action]:
+    """What we send again for `request`: our Reveal and our Decide of its step and
+    attempt, if it names us and we published them (see the module docstring)."""
+    h = request.header
+    asked = (h.sender, h.step, h.attempt)
+    if node.me not in request.reveals and node.me not in request.decides:
+        return []
+    if node.answered[asked] >= MAX_ASKS:
+        return []  # this asker has had its answers for this attempt
+    node.answered[asked] += 1
+    out: list[ev.Action] = []
+    if node.me in request.reveals:
+        own = _own_reveal(node, h.step, h.attempt)
+        if own is not None and _may_resend(node, own, now):
+            out.append(ev.Publish(own))
+    if node.me in request.decides:
+        decision = node.left_decision
+        if decision is not None and decision.header.step == h.step:
+            decide = decision.decide
+            if _may_resend(node, decide, now):
+                decision.sent = True
+                out.append(ev.Publish(decide))
+    node.recovery["answers_sent"] += len(out)
+    return out
+
+
+def _own_reveal(node: Node, step: int, attempt: int) -> Reveal | None:
+    for r in (node.round, node.left_round):
+        if r is not None and r.step == step and r.attempt == attempt:
+            return r.own_reveal
+    return None
+
+
+def _may_resend(node: Node, message: Message, now: float) -> bool:
+    """At most once per RESEND_GAP_S per message: a resend reaches every asker."""
+    h = message.header
+    kind = MessageKind.REVEAL if isinstance(message, Reveal) else MessageKind.DECIDE
+    slot = (h.step, h.attempt, kind)
+    last = node.resent_at.get(slot)
+    if last is not None and now - last < RESEND_GAP_S:
+        return False
+    node.resent_at[slot] = now
+    return True
