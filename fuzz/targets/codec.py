@@ -37,7 +37,9 @@ from fuzz.common import (
 from swarmd import codec
 from swarmd.codec import Decoder
 from swarmd.core.messages import (
+    FROZEN_DIGEST_BYTES,
     Abstain,
+    Ask,
     Commit,
     Decide,
     DroneId,
@@ -46,6 +48,7 @@ from swarmd.core.messages import (
     Message,
     Reveal,
     Withdraw,
+    id_bitmap,
     pack_seen,
 )
 from swarmd.crypto import SIGNATURE_BYTES, PairwiseMacs, Signer
@@ -126,6 +129,8 @@ def sample_messages(dim: int, sender: int = 1) -> list[Message]:
         Withdraw(h, "no GNSS fix"),
         Decide(h, pos, tuple(ids[:4]), (ids[4],), pack_seen((i, bytes([i]) * 8) for i in ids[:4])),
         Abstain(h, "ambiguous: two spheres reach T"),
+        Reveal(h, pos, bytes(16), id_bitmap(ids[:4]), bytes(range(FROZEN_DIGEST_BYTES))),
+        Ask(h, (ids[2], ids[3]), (ids[4],)),
     ]
 
 
