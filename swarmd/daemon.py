@@ -382,6 +382,7 @@ class Daemon:
             rejections=dict(sorted(self.rejections.items())),
             queue_overflow=int(getattr(self.bus, "overflow", 0)),
             outsiders=dict(sorted(self.outsiders.items())),
+            recovery=dict(sorted(self.node.recovery.items())),
         )
         self.log.write(record, self.mission_time(self.clock()))
 

@@ -57,6 +57,7 @@ class DroneLog:
     exit_reason: str | None = None
     rejections: Counter[str] = field(default_factory=Counter)
     outsiders: Counter[str] = field(default_factory=Counter)  # unauthenticated, replays
+    recovery: Counter[str] = field(default_factory=Counter)  # asks, answers, vouched
     queue_overflow: int = 0
     vehicle_state: str | None = None  # the autopilot's latest state (None: not an autopilot)
     vehicle_reason: str = ""
@@ -120,6 +121,7 @@ class DroneLog:
             self.finished,
             lost=lost,
             outsiders=dict(self.outsiders),
+            recovery=dict(self.recovery),
         )
 
 
@@ -176,6 +178,7 @@ def _on_exit(log: DroneLog, r: el.Exit) -> None:
     log.exit_code, log.exit_reason = r.code, r.reason
     log.rejections = Counter(r.rejections)
     log.outsiders = Counter(r.outsiders)
+    log.recovery = Counter(r.recovery)
     log.queue_overflow = r.queue_overflow
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,6 +44,8 @@ class DroneRecord:
     # What it refused before the sender was authenticated, and replays, by reason
     # (docs/security.md §4): counted apart from insiders' rejections.
     outsiders: Mapping[str, int] = field(default_factory=dict)
+    # Lost messages recovered (swarmd.core.recovery): asks, answers, vouched commitments.
+    recovery: Mapping[str, int] = field(default_factory=dict)
 
 
 def summarize(
@@ -54,6 +56,7 @@ def summarize(
     extra: dict[str, Any],
     *,
     outsiders: Mapping[str, int] | None = None,
+    recovery: Mapping[str, int] | None = None,
 ) -> dict[str, Any]:
     """The summary.json document. `success`: every honest drone finished and every
     honest decision lies within the manifest's error bound. `outsiders`: what the
@@ -82,14 +85,20 @@ def summarize(
         "steps": steps,
         "rejections": dict(sorted(rejections.items())),
         "outsiders": _outsiders(records) if outsiders is None else dict(sorted(outsiders.items())),
+        # The honest drones' own recovery (a liar's core may ask, its hook decides).
+        "recovery": _summed(r.recovery for r in honest) if recovery is None else dict(recovery),
         **extra,
     }
 
 
 def _outsiders(records: list[DroneRecord]) -> dict[str, int]:
+    return _summed(record.outsiders for record in records)
+
+
+def _summed(counts: Iterable[Mapping[str, int]]) -> dict[str, int]:
     total: Counter[str] = Counter()
-    for record in records:
-        total.update(record.outsiders)
+    for count in counts:
+        total.update(count)
     return dict(sorted(total.items()))
 
 
@@ -129,6 +138,7 @@ def sim_summary(outcome: SimOutcome, config: SimConfig, wall_s: float) -> dict[s
         outcome.rejections,
         extra,
         outsiders=outcome.outsiders,
+        recovery=dict(sorted(outcome.recovery.items())),
     )
 
 

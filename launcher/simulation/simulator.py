@@ -101,6 +101,7 @@ class SimOutcome:
     aimed_lies: int
     departed: frozenset[DroneId] = frozenset()
     outsiders: Counter[str] = field(default_factory=Counter)  # unauthenticated, replays
+    recovery: Counter[str] = field(default_factory=Counter)  # asks, answers, vouched
 
 
 @dataclass
@@ -287,9 +288,12 @@ class Simulation:
     def _outcome(self) -> SimOutcome:
         total: Counter[str] = Counter()
         outsiders: Counter[str] = Counter()
-        for daemon in self.daemons.values():
+        recovery: Counter[str] = Counter()
+        for drone, daemon in self.daemons.items():
             total.update(daemon.rejections)
             outsiders.update(daemon.outsiders)
+            if drone not in self.liars:
+                recovery.update(daemon.node.recovery)
         return SimOutcome(
             manifest=self.manifest,
             truth=self.truth,
@@ -302,6 +306,7 @@ class Simulation:
             aimed_lies=self.coalition.aimed if self.liars else 0,
             departed=frozenset(self.network.departed),
             outsiders=outsiders,
+            recovery=recovery,
         )
 
 

@@ -11,7 +11,7 @@ from typing import ClassVar, TypeVar
 
 from swarmd.core.messages import DroneId
 
-SCHEMA_VERSION = 3  # read only by a reader of the same version: bump on any change
+SCHEMA_VERSION = 4  # read only by a reader of the same version: bump on any change
 Vector = tuple[float, ...]
 Ids = tuple[DroneId, ...]
 Reports = tuple[tuple[DroneId, Vector], ...]  # what a solve was given: (sender, position)
@@ -186,6 +186,9 @@ class Exit(Record):
     rejections: Counts
     queue_overflow: int
     outsiders: Counts = dataclasses.field(default_factory=dict)
+    # Recovery of lost messages (swarmd.core.recovery): asks sent, answers sent,
+    # commitments accepted on vouching.
+    recovery: Counts = dataclasses.field(default_factory=dict)
 
 
 RECORD_TYPES: tuple[type[Record], ...] = (

@@ -210,6 +210,25 @@ def test_drones_that_lose_frames_on_purpose_still_fly_the_mission_safely(
     assert code == 0 and summary["success"], summary["outcome"]
 
 
+def test_lost_frames_are_recovered_over_zenoh_with_a_silent_liar_at_the_budget(
+    mission_2d: Path, tmp_path: Path, runs: Runs
+) -> None:
+    """The recovery of swarmd.core.recovery over real Zenoh: at 8 % loss in every intake
+    and a silent liar at the budget, the honest drones ask for what they lost, answer,
+    vouch for lost commitments, and finish."""
+    mission = copy_mission(mission_2d, tmp_path / "recovering")
+    flags = ["--test-drop-fraction", "0.08", "--seed", "5", "--zombies", "1"]
+    code, summary = runs.start(mission, *flags, "--strategy", "withhold").finish()
+    assert_safe(summary)
+    recovery = summary["recovery"]
+    assert recovery.get("asks_sent", 0) > 0 and recovery.get("answers_sent", 0) > 0, recovery
+    honest = [d for d in range(7) if d not in summary["liars"]]
+    exits = [e for d in honest for e in log_events(mission, d) if e["event"] == "exit"]
+    asked = sum(e["recovery"].get("asks_sent", 0) for e in exits)
+    assert asked == recovery["asks_sent"]  # the summary sums the drones' own counts
+    assert code == 0 and summary["success"], summary["outcome"]
+
+
 def test_ten_drones_in_3d_with_certified_zombies(tmp_path: Path, runs: Runs) -> None:
     mission = plan(tmp_path / "m3d", drones=10, dim=3, waypoints=3, faults=2, seed=2)
     run = runs.start(mission, "--zombies", "2", "--strategy", "tangent", "--topology", "peer")

@@ -33,7 +33,8 @@ SAMPLES: dict[type[el.Record], el.Record] = {
     el.VehicleState: el.VehicleState(state="pilot", reason="the autopilot switched to RTL"),
     el.Position: el.Position(pos_enu_m=(1.5, -2.0, 30.25)),
     el.Exit: el.Exit(1, "aborted", rejections={"bad_mac": 2, "stale_step": 40},
-                     queue_overflow=0, outsiders={"replay": 3, "bad_mac": 9}),
+                     queue_overflow=0, outsiders={"replay": 3, "bad_mac": 9},
+                     recovery={"asks_sent": 2, "commits_vouched": 1}),
 }  # fmt: skip
 ENVELOPE = {"t_wall": 1000.0, "t_mission": 3.0, "drone": 1}
 V = el.SCHEMA_VERSION
@@ -191,11 +192,15 @@ REVEALED = {"step": 0, "attempt": 0}
          outliers=[], adopted=1, reports=[], threshold=0), 2,
          "field 'adopted': expected true or false"),
         (f"{HEADER}\n" + line("exit", code=0, reason="finished", rejections={"bad_mac": "2"},
-         queue_overflow=0, outsiders={}), 2, "field 'rejections': expected a count"),
+         queue_overflow=0, outsiders={}, recovery={}), 2, "field 'rejections': expected a count"),
         (f"{HEADER}\n" + line("exit", code=0, reason="finished", rejections={},
-         queue_overflow=0, outsiders={"replay": -1}), 2, "field 'outsiders': expected a count"),
+         queue_overflow=0, outsiders={"replay": -1}, recovery={}), 2,
+         "field 'outsiders': expected a count"),
         (f"{HEADER}\n" + line("exit", code=0, reason="finished", rejections={},
-         queue_overflow=0), 2, "missing field(s) 'outsiders'"),
+         queue_overflow=0, outsiders={}, recovery={"asks_sent": 1.5}), 2,
+         "field 'recovery': expected a count"),
+        (f"{HEADER}\n" + line("exit", code=0, reason="finished", rejections={},
+         queue_overflow=0, recovery={}), 2, "missing field(s) 'outsiders'"),
         (f"{HEADER}\n" + json.dumps(ENVELOPE | {"t_wall": "now", "event": "finished",
          "waypoint_enu_m": [0.0]}), 2, "field 't_wall': expected a number, got a string"),
         (f"{HEADER}\n" + json.dumps(ENVELOPE | {"drone": 2, "event": "revealed", **REVEALED}), 2,

@@ -51,7 +51,11 @@ def write_mission_log(path: Path, drone: int, *, finish: bool = True) -> None:
     if finish:
         log.write(el.Finished(waypoint_enu_m=(7.0, 8.0)), 80.0)
         outsiders = {"bad_mac": 7, "replay": drone}
-        exit_ = el.Exit(0, "finished", {"stale_step": 3}, queue_overflow=0, outsiders=outsiders)
+        recovery = {"asks_sent": 1, "commits_vouched": drone}
+        exit_ = el.Exit(
+            0, "finished", {"stale_step": 3}, queue_overflow=0, outsiders=outsiders,
+            recovery=recovery,
+        )  # fmt: skip
         log.write(exit_, 81.0)
     log.close()
 
@@ -87,6 +91,8 @@ def test_records_feed_the_summary_shape(tmp_path: Path, planned: tuple) -> None:
     # What the drones refused from outsiders, summed apart from the insiders' rejections.
     n = manifest.drones
     assert summary["outsiders"] == {"bad_mac": 7 * n, "replay": sum(range(n))}
+    # The honest drones' recovery of lost messages, summed (drone 6 is the liar).
+    assert summary["recovery"] == {"asks_sent": n - 1, "commits_vouched": sum(range(n - 1))}
     assert [s["decided"] for s in summary["steps"]] == [6, 6]
 
 
