@@ -223,7 +223,8 @@ class Daemon:
             return None
         if self.status is not None:
             if self._answering(wall):
-                self._receive_all(self.bus.drain(), self.mission_time(wall))
+                wanted = [s for s in self.bus.drain() if self.intake.answerable(s[0])]
+                self._receive_all(wanted, self.mission_time(wall))
                 return None
             self.bus.drain()  # lingering: our last messages are going out; theirs are moot
             return self.status if wall >= self._linger_until else None

@@ -71,6 +71,7 @@ _EVIDENCE = keys.phase_segment(MessageKind.EVIDENCE)
 _DECIDE = keys.phase_segment(MessageKind.DECIDE)
 _ABSTAIN = keys.phase_segment(MessageKind.ABSTAIN)
 _ASK = keys.phase_segment(MessageKind.ASK)
+_ANSWERABLE = frozenset({_ASK, _ABSTAIN, _DECIDE})
 
 Sample = tuple[str, bytes]
 # A drained frame: key, payload, and the (step, phase segment) its key names (None:
@@ -224,6 +225,12 @@ class Intake:
                 slot = keys.step_and_phase(self.mission, key)
                 events += self.admit([(key, payload, slot)], node, now, hold_left=False)
         return events
+
+    def answerable(self, key: str) -> bool:
+        """Whether a finished drone still takes in a sample on `key`: asks, abstentions
+        and decisions (the rest of the final step is moot once we are DONE)."""
+        slot = keys.step_and_phase(self.mission, key)
+        return slot is not None and slot[1] in _ANSWERABLE
 
     @property
     def held(self) -> int:

@@ -188,13 +188,10 @@ def seen_pairs(seen: bytes) -> list[tuple[DroneId, bytes]]:
 
 def id_bitmap(ids: Iterable[DroneId]) -> bytes:
     """A set of drone ids as a bitmap: bit d % 8 of byte d // 8, no trailing zero bytes."""
-    bits = bytearray()
+    bits = 0
     for drone in ids:
-        byte = int(drone) // 8
-        if byte >= len(bits):
-            bits.extend(bytes(byte + 1 - len(bits)))
-        bits[byte] |= 1 << (int(drone) % 8)
-    return bytes(bits)
+        bits |= 1 << drone
+    return bits.to_bytes((bits.bit_length() + 7) // 8, "little")
 
 
 def bitmap_ids(bitmap: bytes) -> list[DroneId]:

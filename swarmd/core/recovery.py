@@ -58,7 +58,7 @@ RESEND_GAP_S = 0.25  # one message is sent again at most this often (it is broad
 
 def own_frozen(r: Round) -> tuple[bytes, bytes]:
     """(bitmap, digest) of the commit set we froze, for our Reveal."""
-    return id_bitmap(r.commits), frozen_set_digest(r.commits)
+    return _own_bitmap(r), frozen_set_digest(r.commits)
 
 
 def note_voucher(node: Node, reveal: Reveal) -> None:
@@ -105,8 +105,11 @@ def vouch(node: Node) -> list[tuple[Reveal, bytes]]:
 
 
 def _own_bitmap(r: Round) -> bytes:
-    # Most revealers froze exactly what we froze: one comparison says so.
-    return id_bitmap(r.commits)
+    # Most revealers froze exactly what we froze: one comparison says so. Our set is
+    # fixed once frozen (vouched commitments are kept apart), so it is built once.
+    if r.frozen_bitmap is None:
+        r.frozen_bitmap = id_bitmap(r.commits)
+    return r.frozen_bitmap
 
 
 # ---- asks -----------------------------------------------------------------------------
@@ -131,7 +134,9 @@ def missing(node: Node) -> tuple[tuple[DroneId, ...], tuple[DroneId, ...]]:
 
 
 def ask_due_at(node: Node) -> float | None:
-    """When our next ask is due (None: none is, nothing is missing or all are out)."""
+    """When our next ask falls due (None: all MAX_ASKS of this phase have). Whether
+    anything is missing is only asked then (`ask`): in REVEAL something always is until
+    the phase ends, and the check costs a pass over the members."""
     r, p = node.round, node.params
     sent = r.asks_sent[node.phase.value]
     if sent >= MAX_ASKS:
@@ -142,17 +147,16 @@ def ask_due_at(node: Node) -> float | None:
         start, gap = node.phase_since, ASK_SHARE * p.decide_timeout_s
     else:
         return None
-    reveals, decides = missing(node)
-    return start + gap * (sent + 1) if reveals or decides else None
+    return start + gap * (sent + 1)
 
 
 def ask(node: Node) -> list[ev.Action]:
-    """Our Ask for what is missing now (nothing if nothing is)."""
+    """The ask that fell due: an Ask for what is missing now (nothing if nothing is)."""
+    asking_in = node.phase.value
+    node.round.asks_sent[asking_in] += 1  # the slot is used, whether or not we ask
     reveals, decides = missing(node)
     if not reveals and not decides:
         return []
-    asking_in = node.phase.value
-    node.round.asks_sent[asking_in] += 1
     node.recovery["asks_sent"] += 1
     h = header(node.params.mission_id, node.step, node.attempt, node.me)
     return [ev.Publish(Ask(h, reveals, decides))]

@@ -59,7 +59,8 @@ class Round:
     listed: Counter[DroneId] = field(default_factory=Counter)
     unvouched: dict[DroneId, tuple[Reveal, bytes]] = field(default_factory=dict)
     vouched: dict[DroneId, bytes] = field(default_factory=dict)
-    asks_sent: Counter[str] = field(default_factory=Counter)  # ours, by phase (≤ MAX_ASKS)
+    frozen_bitmap: bytes | None = None  # `id_bitmap(commits)`, once frozen
+    asks_sent: Counter[str] = field(default_factory=Counter)  # asks due so far, by phase
 
     @property
     def frozen(self) -> bool:
