@@ -18,9 +18,10 @@ Sections of the document:
   f + d + 1 and f is the paper's bound), with and without the solver's ambiguity check;
   "no_outlier_bound" keeps the certificate but drops the solver's max_outliers rule.
 - liveness_vs_loss (with --loss-sweep): mission success against message loss, at f = 0
-  and f = budget with silent liars (the strategy that leaves the least margin), with
-  each copy lost independently and, at the same mean, in Gilbert–Elliott bursts of
-  BURST_COPIES copies of one link.
+  and f = budget with silent liars (the strategy that leaves the least margin) and with
+  colluding liars, with each copy lost independently and, at the same mean, in
+  Gilbert–Elliott bursts of BURST_COPIES copies of one link. `--liveness-only` runs this
+  section alone (`--losses` picks the loss rates).
 
 Timings are medians over repeated runs on whatever else the machine is doing; the
 1-minute load average is recorded beside them.
@@ -253,31 +254,35 @@ def controls_table(effort: Effort, workers: int) -> list[Json]:
     ]
 
 
-def liveness_table(effort: Effort, workers: int) -> list[Json]:
+LIVENESS_CELLS = (("none", "withhold"), ("budget", "withhold"), ("budget", "collude"))
+
+
+def liveness_table(effort: Effort, workers: int, losses: Sequence[float] = LOSSES) -> list[Json]:
     plans = effort.missions // effort.sims_per_plan
     jobs = [
-        Job(3, plan, effort.waypoints, True, "withhold", level, sim, loss, burst_copies=burst)
+        Job(3, plan, effort.waypoints, True, strategy, level, sim, loss, burst_copies=burst)
         for plan in range(plans)
-        for level in ("none", "budget")
-        for loss in LOSSES
+        for level, strategy in LIVENESS_CELLS
+        for loss in losses
         for burst in (None, BURST_COPIES)
         for sim in range(effort.sims_per_plan)
         if loss > 0 or burst is None
     ]
-    cells: dict[tuple[str, float, float], list[tuple[Job, int, str]]] = {}
+    cells: dict[tuple[str, str, float, float], list[tuple[Job, int, str]]] = {}
     for row in run_all(jobs, workers):
         job = row[0]
-        cells.setdefault((job.level, job.loss, job.burst_copies or 0.0), []).append(row)
+        key = (job.level, job.strategy, job.loss, job.burst_copies or 0.0)
+        cells.setdefault(key, []).append(row)
     return [
         {
             "dim": 3,
-            "strategy": "withhold",
+            "strategy": strategy,
             "level": level,
             "loss": loss,
             "loss_model": f"burst {burst:g}" if burst else "independent",
             **cell_figures(rows),
         }
-        for (level, loss, burst), rows in sorted(cells.items())
+        for (level, strategy, loss, burst), rows in sorted(cells.items())
     ]
 
 
@@ -387,6 +392,17 @@ def cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
+def _losses(text: str) -> tuple[float, ...]:
+    """`--losses`: comma-separated rates, each in [0, 1)."""
+    try:
+        values = tuple(float(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a list of numbers: {text!r}") from None
+    if not values or not all(0 <= v < 1 for v in values):  # also refuses NaN
+        raise argparse.ArgumentTypeError(f"each loss must be in [0, 1): {text!r}")
+    return values
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print its JSON document to stdout."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
@@ -394,6 +410,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--missions", type=int, help="missions per cell (default 30)")
     parser.add_argument("--workers", type=int, help="processes (default: cpus; 1 with --quick)")
     parser.add_argument("--loss-sweep", action="store_true", help="add liveness against loss")
+    parser.add_argument("--liveness-only", action="store_true", help="only liveness against loss")
+    parser.add_argument(
+        "--losses", type=_losses, default=LOSSES, help="comma-separated loss rates in [0, 1)"
+    )
     args = parser.parse_args(argv)
     for flag, value in (("--missions", args.missions), ("--workers", args.workers)):
         if value is not None and value < 1:
@@ -402,7 +422,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.missions is not None:
         effort = dataclasses.replace(effort, missions=max(args.missions, effort.sims_per_plan))
     workers = args.workers or (1 if args.quick else os.cpu_count() or 1)
-    figures = run_benchmark(effort, workers, args.quick, args.loss_sweep)
+    if args.liveness_only:
+        started, code = time.perf_counter(), code_state()
+        figures = {
+            "benchmark": "sim_liveness",
+            "machine": {**machine(), "load_average_1m": os.getloadavg()[0]},
+            "code": code,
+            "liveness_vs_loss": liveness_table(effort, workers, args.losses),
+            "elapsed_s": round(time.perf_counter() - started, 1),
+        }
+    else:
+        figures = run_benchmark(effort, workers, args.quick, args.loss_sweep)
     json.dump(figures, sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0
