@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 from launcher.planning.plan import PlannedMission
 from launcher.simulation.simulator import SimConfig
 from swarmd import codec
-from swarmd.core.messages import DroneId, Evidence, Message, MessageKind, kind_of
+from swarmd.core.messages import Ask, DroneId, Evidence, Message, MessageKind, kind_of
 from swarmd.errors import PeerMisbehaved
 from swarmd.mission import Manifest
 from tests.sim.conftest import STRATEGIES, WAYPOINTS, Flight, fly, paper_bound, scenarios
@@ -75,7 +75,8 @@ def first_equivocations(flight: Flight) -> dict[DroneId, int]:
     bus, and the first step at which it did."""
     slots: dict[tuple[DroneId, int, int, MessageKind], set[bytes]] = {}
     for raw, m in decoded(flight):
-        if not isinstance(m, Evidence):
+        # A drone may publish several pieces of evidence, and several asks, per attempt.
+        if not isinstance(m, Evidence | Ask):
             h = m.header
             slots.setdefault((h.sender, h.step, h.attempt, kind_of(m)), set()).add(raw)
     first: dict[DroneId, int] = {}
@@ -122,6 +123,14 @@ def test_every_equivocator_is_excluded_with_a_proof(
         event("equivocated only in the final step, or not at all")
         return
     assert liars <= proven(flight), flight.describe()
+    if flight.config.loss > 0:
+        # A proof is published once by each drone that held both copies, and is not
+        # asked for again: under loss a drone can miss every copy of it. Since lost
+        # messages are recovered (swarmd.core.recovery), such missions complete where
+        # they used to abort, so the rule under loss is: proved, and excluded by someone.
+        excluded_by = {d for drone in flight.honest for d in flight.exclusions(drone)}
+        assert liars <= excluded_by, flight.describe()
+        return
     for drone in flight.honest:
         exclusions = flight.exclusions(drone)
         assert {d: exclusions.get(d) for d in liars} == dict.fromkeys(liars, "equivocation"), (

@@ -7,12 +7,18 @@ P = ⌊(m − d − 1)/2⌋ of liars could forge, to adopt. At the full budget w
 liars there may be exactly T_s honest drones, so a drone that misses one report cannot
 decide itself; it adopts from its P + 1 ≤ T_s − 1 honest peers instead. (With the
 stricter rule "adopt on T_s decisions" that case aborted; see the full-budget test.)
-Over 9 plans x 7 strategies x commit-reveal on/off x 3 seeds (378 missions per point):
-f = budget completed 378 at loss 0 and at 0.5%, 375 at 1%, 363 at 2%; with no liars
-(54 distinct missions) 54 up to 5%, 47 at 10%.
+Lost messages are recovered (swarmd.core.recovery, docs/protocol.md §8): a reveal whose
+commitment was lost counts once f + 1 revealers vouch for the commitment, and missing
+reveals and decisions are asked for again. Before that the limits were f ≤ budget with
+loss ≤ 0.5%, and no liars with loss ≤ 5%.
 
-The stated limits: f ≤ budget and loss ≤ 0.5%; no liars and loss ≤ 5%. The tests are
-derandomized (the same examples every run); the control shows the assertion can fail.
+The stated limits, for independent loss: f ≤ budget and loss ≤ 5% with commit-reveal
+(the default); no liars and loss ≤ 10%. Plain broadcast has no commitments to say who
+reported, so only decisions are asked for, and its limit at the budget stays 0.5%; so
+does the limit for loss in bursts, which recovery does not yet cover as well (the
+answer travels the link that is losing). The sweep's figures are in docs/protocol.md §6.
+The tests are derandomized (the same examples every run); the control, far beyond the
+limits, shows the assertion can fail.
 """
 
 from __future__ import annotations
@@ -31,8 +37,11 @@ from swarmd.transport.memory import Partition
 from tests.sim.conftest import STRATEGIES, Flight, fly, mission, scenarios
 
 SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
-LOSS_AT_BUDGET = 0.005
-LOSS_WITHOUT_LIARS = 0.05
+LOSS_AT_BUDGET = 0.05
+LOSS_AT_BUDGET_PLAIN_OR_BURSTS = 0.005
+LOSS_WITHOUT_LIARS = 0.10
+LOSS_WITHOUT_LIARS_PLAIN = 0.05
+LOSS_FAR_BEYOND = 0.45  # the control: with recovery, a 21-drone swarm survives 30 % at times
 
 
 def up_to_the_budget(m: Manifest) -> tuple[int, int]:
@@ -41,6 +50,13 @@ def up_to_the_budget(m: Manifest) -> tuple[int, int]:
 
 def no_liars(m: Manifest) -> tuple[int, int]:
     return 0, 0
+
+
+def capped(planned: PlannedMission, config: SimConfig, plain_limit: float) -> SimConfig:
+    """`config`, with its loss held to `plain_limit` for a plain-broadcast mission."""
+    if planned.manifest.commit_reveal:
+        return config
+    return dataclasses.replace(config, loss=min(config.loss, plain_limit))
 
 
 def assert_completes(flight: Flight) -> None:
@@ -56,16 +72,19 @@ def test_within_the_budget_and_the_loss_limit_the_mission_completes(
     strategy: str, data: st.DataObject
 ) -> None:
     losses = st.sampled_from((0.0, LOSS_AT_BUDGET))
-    scenario = data.draw(scenarios(up_to_the_budget, strategies=st.just(strategy), loss=losses))
-    assert_completes(fly(*scenario))
+    planned, config = data.draw(
+        scenarios(up_to_the_budget, strategies=st.just(strategy), loss=losses)
+    )
+    assert_completes(fly(planned, capped(planned, config, LOSS_AT_BUDGET_PLAIN_OR_BURSTS)))
 
 
 @settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=SLOW)
-@given(scenarios(no_liars, loss=st.sampled_from((0.01, 0.02, LOSS_WITHOUT_LIARS))))
+@given(scenarios(no_liars, loss=st.sampled_from((0.02, 0.05, LOSS_WITHOUT_LIARS))))
 def test_without_liars_the_mission_survives_some_loss(
     scenario: tuple[PlannedMission, SimConfig],
 ) -> None:
-    assert_completes(fly(*scenario))
+    planned, config = scenario
+    assert_completes(fly(planned, capped(planned, config, LOSS_WITHOUT_LIARS_PLAIN)))
 
 
 @pytest.mark.parametrize("commit_reveal", [True, False], ids=["commit-reveal", "plain"])
@@ -74,7 +93,7 @@ def test_every_strategy_at_the_full_budget_n21_d2(strategy: str, commit_reveal: 
     planned = mission(21, 2, 2.0, 1, commit_reveal)
     zombies = planned.manifest.fault_budget
     config = SimConfig(zombies=zombies, strategy=strategy, loss=LOSS_AT_BUDGET, seed=7)
-    assert_completes(fly(planned, config))
+    assert_completes(fly(planned, capped(planned, config, LOSS_AT_BUDGET_PLAIN_OR_BURSTS)))
 
 
 def test_full_budget_silent_liars_without_loss_completes() -> None:
@@ -87,7 +106,7 @@ def test_full_budget_silent_liars_without_loss_completes() -> None:
 
 @settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=SLOW)
 @given(
-    scenarios(up_to_the_budget, loss=st.just(LOSS_AT_BUDGET)),
+    scenarios(up_to_the_budget, loss=st.just(LOSS_AT_BUDGET_PLAIN_OR_BURSTS)),
     st.sampled_from((4.0, 16.0)),
 )
 def test_burst_loss_at_the_loss_limit_still_completes(
@@ -111,7 +130,8 @@ def test_a_drone_cut_off_for_three_seconds_rejoins_and_finishes(seed: int, start
 def test_control_far_beyond_the_loss_limit_the_mission_aborts_safely() -> None:
     planned = mission(21, 3, 2.0, 0)
     zombies = planned.manifest.fault_budget
-    flight = fly(planned, SimConfig(zombies=zombies, strategy="withhold", loss=0.2, seed=1))
+    config = SimConfig(zombies=zombies, strategy="withhold", loss=LOSS_FAR_BEYOND, seed=1)
+    flight = fly(planned, config)
     with pytest.raises(AssertionError):
         assert_completes(flight)
     assert flight.aborted() and not flight.wrong()
