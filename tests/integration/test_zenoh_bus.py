@@ -264,7 +264,10 @@ def test_zenoh_is_imported_only_by_the_bus() -> None:
         for p in (root / package).rglob("*.py")
         if "import zenoh" in p.read_text(encoding="utf-8")
     )
-    assert users == ["swarmd/transport/zenoh_bus.py"]
+    # The outsider attacker talks to Zenoh directly on purpose (raw sessions, publishers
+    # at flood rates, tokens with any id): it is not a geoswarm process behind the bus.
+    outsider = ["adversary/outsider.py", "adversary/outsider_attack.py"]
+    assert users == [*outsider, "swarmd/transport/zenoh_bus.py"]
 
 
 @pytest.mark.integration
