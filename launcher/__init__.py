@@ -9,6 +9,7 @@ Its sub-packages are layers. A layer imports only from the layers below it (and 
     results   deploy      drone logs, summary.json, the mission plot, provenance; docker,
                           the offline image, netem inside a container
     simulation  planning  the in-process simulator; the planner and its certificate
+    mission_dir           the checks of a mission directory, before anything starts
 
 So no engine imports a CLI module, and the simulator and the planner know nothing of
 how their outcomes are reported. `tests/unit/test_layers.py` enforces this.

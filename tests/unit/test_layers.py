@@ -42,6 +42,7 @@ LAUNCHER_LAYERS = {
     "deploy": 1,
     "simulation": 0,
     "planning": 0,
+    "mission_dir": -1,
 }
 
 
@@ -126,7 +127,8 @@ def test_the_packages_keep_their_layers() -> None:
 
 def test_every_launcher_sub_package_has_a_documented_layer() -> None:
     packages = {p.parent.name for p in (ROOT / "launcher").glob("*/__init__.py")}
-    assert packages == set(LAUNCHER_LAYERS)
+    modules = {p.stem for p in (ROOT / "launcher").glob("*.py") if p.stem != "__init__"}
+    assert packages | modules == set(LAUNCHER_LAYERS)
     doc = launcher.__doc__ or ""
     assert all(name in doc for name in LAUNCHER_LAYERS)
 
