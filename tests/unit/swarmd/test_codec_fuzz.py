@@ -124,6 +124,9 @@ plausible: dict[str, st.SearchStrategy[object]] = {
     | st.binary(max_size=40),
     "a": st.integers(0, N - 1) | st.integers(-1, N) | st.booleans(),
     "e": st.lists(st.sampled_from(ENVELOPES) | st.binary(max_size=20), max_size=3),
+    "c": st.binary(max_size=2),  # a Reveal's commit-set bitmap
+    "x": st.sampled_from([b"", bytes(16)]) | st.binary(max_size=20),  # and its digest
+    "d": ids,  # an Ask's decisions asked for
 }
 bodies = st.lists(st.sampled_from([*plausible, "x"]), unique=True, max_size=5).flatmap(
     lambda keys: st.fixed_dictionaries(
