@@ -32,8 +32,10 @@ from swarmd.core.messages import (
     Decide,
     DroneId,
     Message,
+    MessageKind,
     Reveal,
     Withdraw,
+    commitment_digest,
 )
 from swarmd.core.params import ProtocolParams
 from swarmd.core.phases import (
@@ -96,7 +98,7 @@ class Node:
     # Recovery (swarmd.core.recovery): answers given per (asker, step, attempt), when
     # each of our messages was last sent again, and counts for the log.
     answered: Counter[tuple[DroneId, int, int]] = field(default_factory=Counter)
-    resent_at: dict[tuple[int, int, object], float] = field(default_factory=dict)
+    resent_at: dict[tuple[int, int, MessageKind], float] = field(default_factory=dict)
     recovery: Counter[str] = field(default_factory=Counter)
     _out: list[ev.Action] = field(default_factory=list)
     _adoption_due: bool = False  # decisions arrived since the last adoption check
@@ -253,7 +255,9 @@ class Node:
         r, sender = self.round, msg.header.sender
         reason = r.add_reveal(msg, envelope, self.params.commit_reveal)
         if reason is Reason.UNCOMMITTED_REVEAL and sender not in r.unvouched:
-            r.unvouched[sender] = (msg, envelope)  # until revealers vouch for its commitment
+            # Held until revealers vouch for the commitment it claims to open.
+            claimed = commitment_digest(msg.header, msg.pos_enu_m, msg.nonce)
+            r.unvouched[sender] = (msg, envelope, claimed)
         if reason is Reason.REVEAL_MISMATCH:
             self._out += evidence.strike(self, sender)
         self._count(reason)

@@ -35,12 +35,11 @@ from swarmd.core.messages import (
     Ask,
     DroneId,
     Message,
-    MessageKind,
     Reveal,
     bitmap_ids,
-    commitment_digest,
     frozen_set_digest,
     id_bitmap,
+    kind_of,
 )
 from swarmd.core.phases import Phase
 from swarmd.core.round import Round, header
@@ -79,10 +78,7 @@ def vouch(node: Node) -> list[tuple[Reveal, bytes]]:
     r = node.round
     if not r.unvouched:
         return []
-    claimed = {
-        sender: commitment_digest(reveal.header, reveal.pos_enu_m, reveal.nonce)
-        for sender, (reveal, _) in r.unvouched.items()
-    }
+    claimed = {sender: held[2] for sender, held in r.unvouched.items()}
     known = {**r.commits, **r.vouched, **claimed}
     support = dict.fromkeys(claimed, 0)
     for voucher, (bitmap, digest) in r.vouchers.items():
@@ -100,7 +96,8 @@ def vouch(node: Node) -> list[tuple[Reveal, bytes]]:
     for drone, count in support.items():
         if count >= needed:
             r.vouched[drone] = claimed[drone]
-            accepted.append(r.unvouched.pop(drone))
+            reveal, envelope, _ = r.unvouched.pop(drone)
+            accepted.append((reveal, envelope))
     return accepted
 
 
@@ -201,8 +198,7 @@ def _own_reveal(node: Node, step: int, attempt: int) -> Reveal | None:
 def _may_resend(node: Node, message: Message, now: float) -> bool:
     """At most once per RESEND_GAP_S per message: a resend reaches every asker."""
     h = message.header
-    kind = MessageKind.REVEAL if isinstance(message, Reveal) else MessageKind.DECIDE
-    slot = (h.step, h.attempt, kind)
+    slot = (h.step, h.attempt, kind_of(message))
     last = node.resent_at.get(slot)
     if last is not None and now - last < RESEND_GAP_S:
         return False

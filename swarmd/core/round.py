@@ -57,7 +57,8 @@ class Round:
     # we froze ourselves).
     vouchers: dict[DroneId, tuple[bytes, bytes]] = field(default_factory=dict)
     listed: Counter[DroneId] = field(default_factory=Counter)
-    unvouched: dict[DroneId, tuple[Reveal, bytes]] = field(default_factory=dict)
+    # (reveal, envelope, the commitment it claims to open), the last hashed once.
+    unvouched: dict[DroneId, tuple[Reveal, bytes, bytes]] = field(default_factory=dict)
     vouched: dict[DroneId, bytes] = field(default_factory=dict)
     frozen_bitmap: bytes | None = None  # `id_bitmap(commits)`, once frozen
     asks_sent: Counter[str] = field(default_factory=Counter)  # asks due so far, by phase
