@@ -20,7 +20,8 @@ launcher.runner.faults) and summary.json records each fault as applied and undon
 `--containers` flies the same mission in containers (launcher.cli.run_containers).
 `--tls` secures every link with mutual TLS and the router enforces the mission's ACL
 (docs/security.md); the certificates are issued into DIR/tls if absent. Containers
-use TLS unless `--no-tls`.
+use TLS unless `--no-tls`. `--transport udp` flies every drone's link over UDP
+(launcher.runner.links: no retransmission, no TLS; in containers it needs `--no-tls`).
 
 Exit: 0 success, 1 failed or aborted mission, 2 bad input, 128 + N after signal N.
 Whatever happens, every process it started is stopped and reaped before it returns.
@@ -57,6 +58,7 @@ from launcher.results.report import print_table, summarize, track_summary
 from launcher.results.save import EXIT_NOT_SAVED, ResultsNotSavedError, save_results
 from launcher.runner.fault_actions import LocalFaults
 from launcher.runner.faults import Scheduler, load_schedule, swarm_progress
+from launcher.runner.links import TRANSPORTS, check_transport
 from launcher.runner.local import Child, Interrupted, Supervisor, Swarm, SwarmSpec
 from launcher.runner.outsiders import outsider_reports
 from launcher.runner.sitl import start_sitls
@@ -79,6 +81,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strategy", default="collude", choices=sorted(BEHAVIOURS))
     parser.add_argument("--from-step", type=int, default=0, help="step from which zombies lie")
     parser.add_argument("--topology", choices=("router", "peer"), default="router")
+    parser.add_argument(
+        "--transport", choices=TRANSPORTS, default="tcp", help="the drones' links (udp: no TLS)"
+    )
     parser.add_argument(
         "--time-scale", type=float, default=10.0, help="mission seconds per wall second"
     )
@@ -187,6 +192,7 @@ def swarm_spec(args: argparse.Namespace, manifest: Manifest) -> SwarmSpec:
         zombies={DroneId(int(i)): args.strategy for i in sorted(picked)},
         from_step=args.from_step,
         topology=args.topology,
+        transport=args.transport,
         time_scale=args.time_scale,
         start_wait_s=args.start_wait if args.start_wait is not None else _start_wait_s(args, n),
         lease_s=args.lease,
@@ -216,6 +222,8 @@ def mission_tls(
     is under TLS: `--tls`, or containers unless `--no-tls`. None for plain TCP."""
     if args.tls and args.no_tls:
         raise ConfigError("--tls and --no-tls contradict each other")
+    under_tls = args.tls or (args.containers and not args.no_tls)
+    check_transport(args.transport, tls=under_tls, by_default=not args.tls)
     if args.no_tls or not (args.tls or args.containers):
         return None
     if args.topology == "peer":
@@ -414,6 +422,7 @@ def _config(spec: SwarmSpec) -> dict[str, Any]:
         "strategy": strategies[0] if strategies else None,
         "from_step": spec.from_step,
         "topology": spec.topology,
+        "transport": spec.transport,
         "time_scale": spec.time_scale,
         "seed": spec.seed,
         "emitters": [to_mapping(e) for e in spec.emitters],

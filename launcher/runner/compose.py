@@ -22,6 +22,9 @@ policies, the image's uid) are data, in deploy/compose.json.
   mission CA and its own key and certificate as compose secrets (staged copies,
   mode 0400, under /run/secrets), and runs with `--tls /run/secrets`; the routers also
   get the manifest and the emitters' certificates, for the ACL (docs/security.md).
+- Links: the drones dial their router over the spec's transport (tcp/ or udp/,
+  launcher.runner.links); a router listens on tcp/ too, for its healthcheck and the
+  other sites' routers.
 - NET_ADMIN is added only to the drones a netem fault of the schedule degrades.
 """
 
@@ -37,6 +40,7 @@ from adversary.emitter import emitter_flags, issue_credential
 from launcher.deploy import image as images
 from launcher.deploy import yamltext
 from launcher.runner.faults import Schedule
+from launcher.runner.links import endpoint, router_endpoints
 from launcher.runner.local import SwarmSpec
 from swarmd.config import write_bytes_atomic
 from swarmd.core.messages import DroneId
@@ -194,11 +198,13 @@ def _role(plan: ComposePlan, role: str, **fill: str) -> dict[str, Any]:
 
 
 def _router(plan: ComposePlan, site: Site, base: Path) -> dict[str, Any]:
-    command = ["swarm", "router", "--listen", f"tcp/0.0.0.0:{plan.port}"]
+    command = ["swarm", "router"]
+    for listen in router_endpoints(plan.port, plan.spec.transport, "0.0.0.0"):
+        command += ["--listen", listen]
     command += ["--lease", repr(plan.spec.lease_s), "--no-multicast"]
     hub = plan.sites[0]
-    if site != hub:
-        command += ["--connect", f"tcp/{hub.router}:{plan.port}"]
+    if site != hub:  # routers join over tcp/ whatever the drones use: it retransmits
+        command += ["--connect", endpoint(plan.port, "tcp", hub.router)]
     service = _role(plan, "router")
     service["command"] = command + _zenoh_flag(plan)
     volumes = _zenoh_volume(plan, base)
@@ -277,7 +283,8 @@ def _emitter(plan: ComposePlan, emitter: Any, base: Path) -> dict[str, Any]:
 
 
 def _client_flags(plan: ComposePlan, site: Site) -> list[str]:
-    return ["--mode", "client", "--zenoh-connect", f"tcp/{site.router}:{plan.port}"]
+    link = endpoint(plan.port, plan.spec.transport, site.router)
+    return ["--mode", "client", "--zenoh-connect", link]
 
 
 def _zenoh_flag(plan: ComposePlan) -> list[str]:

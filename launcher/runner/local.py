@@ -23,7 +23,8 @@ Topologies: `router` starts one `swarm router` on a free loopback port and runs
 every drone in client mode connected to it. `peer` starts no router: each drone
 listens on its own port and connects to the first drones' ports; Zenoh's gossip
 discovers the rest. Multicast scouting is off in both, so concurrent runs on one
-machine never see each other.
+machine never see each other. Either runs over TCP or UDP links (`SwarmSpec.transport`,
+launcher.runner.links).
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ import contextlib
 import ctypes
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING
 
 from adversary.emitter import emitter_flags, issue_credential
 from adversary.outsider_schedule import Attack
+from launcher.runner.links import endpoint, free_ports, router_endpoints
 from launcher.runner.outsiders import clear_stale, outsider_argv
 from swarmd.core.messages import DroneId
 from swarmd.errors import TransportError
@@ -201,24 +202,6 @@ def _signal_group(child: Child, signo: int) -> None:
         os.killpg(child.pid, signo)  # the child leads its own session, so pgid == pid
 
 
-def free_ports(count: int) -> list[int]:
-    """`count` distinct loopback TCP ports that were free a moment ago."""
-    sockets = []
-    try:
-        for _ in range(count):
-            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-            s.bind(("127.0.0.1", 0))
-            sockets.append(s)
-        return [s.getsockname()[1] for s in sockets]
-    finally:
-        for s in sockets:
-            s.close()
-
-
-def endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
-
-
 @dataclass(frozen=True)
 class SwarmSpec:
     """What to start: the mission's files, who is a zombie, and the run's options."""
@@ -230,6 +213,7 @@ class SwarmSpec:
     zombies: dict[DroneId, str]  # zombie id -> strategy
     from_step: int = 0
     topology: str = "router"
+    transport: str = "tcp"  # the drones' links (launcher.runner.links)
     time_scale: float = 1.0
     start_wait_s: float = 60.0
     lease_s: float = 1.0
@@ -265,10 +249,10 @@ class Swarm:
             e.emitter_id: issue_credential(self.spec.manifest_path, e) for e in self.spec.emitters
         }
         if self.spec.topology == "router":
-            self.router_port = free_ports(1)[0]
+            self.router_port = free_ports(1, self.spec.transport)[0]
             self.router = self._start_router()
         else:
-            self.peer_ports = free_ports(self.spec.drones)
+            self.peer_ports = free_ports(self.spec.drones, self.spec.transport)
         for attack in self.spec.outsiders:
             self._start_outsider(attack)
         for i in range(self.spec.drones):
@@ -293,7 +277,9 @@ class Swarm:
     def _start_router(self) -> Child:
         assert self.router_port is not None
         argv = [self.spec.python, "-m", "launcher.cli", "router", "--no-multicast"]
-        argv += ["--listen", endpoint(self.router_port), "--lease", str(self.spec.lease_s)]
+        for listen in router_endpoints(self.router_port, self.spec.transport):
+            argv += ["--listen", listen]
+        argv += ["--lease", str(self.spec.lease_s)]
         if self.spec.zenoh_config is not None:
             argv += ["--zenoh-config", str(self.spec.zenoh_config)]
         if self.spec.tls_dir is not None:
@@ -365,15 +351,16 @@ class Swarm:
 
     def _transport_flags(self, drone: DroneId | None) -> list[str]:
         """How a drone (or, for None, an emitter, which listens nowhere) joins the run."""
+        link = self.spec.transport
         if self.spec.topology == "router":
             assert self.router_port is not None
-            return ["--mode", "client", "--zenoh-connect", endpoint(self.router_port)]
+            return ["--mode", "client", "--zenoh-connect", endpoint(self.router_port, link)]
         flags = ["--mode", "peer"]
         if drone is not None:
-            flags += ["--zenoh-listen", endpoint(self.peer_ports[drone])]
+            flags += ["--zenoh-listen", endpoint(self.peer_ports[drone], link)]
         seeds = [i for i in range(min(PEER_SEEDS + 1, self.spec.drones)) if i != drone]
         for i in seeds[:PEER_SEEDS]:
-            flags += ["--zenoh-connect", endpoint(self.peer_ports[i])]
+            flags += ["--zenoh-connect", endpoint(self.peer_ports[i], link)]
         return flags
 
 

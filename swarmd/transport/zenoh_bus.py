@@ -84,6 +84,13 @@ DEFAULT_RUNTIME = "()"
 # and a message reassembled from fragments is dropped past 16 KiB, so no sample a
 # drone holds is larger. The largest frame is 10,752 bytes (codec: an Evidence, 256 tags).
 RX_LIMIT_BYTES = 16 * 1024
+# A udp/ link has no retransmission: zenoh's reliable channel is only as reliable as its
+# link, and a datagram is lost whole. A batch larger than one Ethernet frame leaves as
+# IP fragments, any one of which loses the datagram and every message batched in it (at
+# 5 % loss per packet, 46 % of 16 KiB batches). So a drone on udp/ sends batches that fit
+# one frame, and the router's side of the link is negotiated down to it; zenoh fragments
+# a larger message itself. 1400: a 1500-byte MTU less IPv6 and UDP headers, and a tunnel's.
+UDP_BATCH_BYTES = 1400
 RING_SAMPLES = 512  # per subscriber: what may wait between Zenoh and a reader thread
 READ_BATCH = 256  # samples a reader takes from its ring per wake-up, at most
 # Token events waiting for their reader. One lost would hide a departure (or an arrival)
@@ -107,7 +114,8 @@ def zenoh_config(
 
     With `tls_files` every endpoint is a `tls/` one (`tcp/` is rewritten, others are
     refused) and the links use mutual TLS from those files (`swarmd.transport.tls`);
-    `access_control` is a router's ACL (`swarmd.transport.acl.router_acl`).
+    `access_control` is a router's ACL (`swarmd.transport.acl.router_acl`). A drone
+    with a `udp/` endpoint sends batches of one datagram each (UDP_BATCH_BYTES).
 
     Precedence: `config_file` (JSON5, e.g. with TLS or user-password authentication)
     is loaded first and passed through untouched. Each of our settings (mode, connect
@@ -124,8 +132,9 @@ def zenoh_config(
         raise ConfigError(f"lease must be positive, got {lease_s}")
     for endpoint in (*connect, *listen):
         _check_endpoint(endpoint)
+    udp = any(_is_udp(e) for e in (*connect, *listen))
     if tls_files is not None:
-        connect, listen = [tls.endpoint(e) for e in connect], [tls.endpoint(e) for e in listen]
+        connect, listen = _tls_endpoints(connect), _tls_endpoints(listen)
         # A scouted router is dialled on whatever locator it announces, tcp/ included:
         # under TLS only the endpoints we were given count.
         multicast = False if multicast is None else multicast
@@ -138,7 +147,7 @@ def zenoh_config(
         "transport/link/tx/queue/size/data": TX_DATA_QUEUE_BATCHES,
         "transport/link/tx/queue/congestion_control/drop/wait_before_drop": WAIT_BEFORE_DROP_US,
     }
-    ours |= _link_limits(mode)
+    ours |= _link_limits(mode, udp=udp)
     if connect:
         ours["connect/endpoints"] = list(connect)
     if listen:
@@ -234,12 +243,13 @@ def _choose_runtime(mode: str) -> None:
         os.environ[RUNTIME_ENV] = DEFAULT_RUNTIME
 
 
-def _link_limits(mode: str) -> dict[str, Any]:
-    """The largest message a non-router's link takes in (RX_LIMIT_BYTES)."""
+def _link_limits(mode: str, *, udp: bool) -> dict[str, Any]:
+    """The largest message a non-router's link takes in (RX_LIMIT_BYTES), and its
+    batches: one datagram per Ethernet frame on a udp/ link (UDP_BATCH_BYTES)."""
     if mode == "router":
         return {}
     return {
-        "transport/link/tx/batch_size": RX_LIMIT_BYTES,
+        "transport/link/tx/batch_size": UDP_BATCH_BYTES if udp else RX_LIMIT_BYTES,
         "transport/link/rx/max_message_size": RX_LIMIT_BYTES,
     }
 
@@ -262,6 +272,17 @@ def _check_endpoint(endpoint: str) -> None:
         raise ConfigError(
             f"endpoint {endpoint!r} must be <protocol>/<address>, e.g. tcp/127.0.0.1:7447"
         )
+
+
+def _is_udp(endpoint: str) -> bool:
+    return endpoint.partition("/")[0] == "udp"
+
+
+def _tls_endpoints(endpoints: Sequence[str]) -> list[str]:
+    """Each endpoint as a tls/ one (`tls.endpoint`); a udp/ one cannot carry TLS."""
+    if any(_is_udp(e) for e in endpoints):
+        raise ConfigError("a udp/ link cannot carry TLS (zenoh's TLS runs over TCP)")
+    return [tls.endpoint(e) for e in endpoints]
 
 
 def _insert(config: zenoh.Config, key: str, json5: str) -> None:
