@@ -142,17 +142,16 @@ class ContainerFaults:
         shape = ["--delay-ms", repr(fault.delay_ms), "--jitter-ms", repr(fault.jitter_ms)]
         shape += ["--loss-pct", repr(fault.loss_pct)]
         used = set()
+        kernel = True  # until a container finds no netem: they all run on the host's kernel
         for container in self._drones(fault):
-            kernel = docker("exec", "--user", "0", container, *NETEM, "apply", *shape,
-                            check=False, timeout_s=NETEM_TIMEOUT_S)  # fmt: skip
-            if kernel.returncode == 0:
+            kernel = kernel and _kernel_netem(container, shape)
+            if kernel:
                 used.add("kernel netem")
-            elif kernel.returncode == EXIT_NO_NETEM:
-                docker("exec", "--detach", "--user", "0", container, *NETEM, "emulate", *shape,
-                       timeout_s=NETEM_TIMEOUT_S)  # fmt: skip
-                used.add("NFQUEUE stand-in (no sch_netem in this kernel)")
-            else:
-                raise DeployError(f"netem in {container[:12]}: {kernel.stderr.strip()}")
+                continue
+            # The stand-in at once: a docker exec less per drone (~0.4 s each on a busy host).
+            docker("exec", "--detach", "--user", "0", container, *NETEM, "emulate", *shape,
+                   timeout_s=NETEM_TIMEOUT_S)  # fmt: skip
+            used.add("NFQUEUE stand-in (no sch_netem in this kernel)")
         return f"{', '.join(sorted(used))} on drone(s) {list(fault.drones)}"
 
     def _undo_netem(self, fault: Fault) -> str:
@@ -160,3 +159,12 @@ class ContainerFaults:
             docker("exec", "--user", "0", container, *NETEM, "clear", check=False,
                    timeout_s=NETEM_TIMEOUT_S)  # fmt: skip
         return "netem cleared"
+
+
+def _kernel_netem(container: str, shape: list[str]) -> bool:
+    """Kernel netem in `container`: True, False if the kernel has none; DeployError else."""
+    kernel = docker("exec", "--user", "0", container, *NETEM, "apply", *shape,
+                    check=False, timeout_s=NETEM_TIMEOUT_S)  # fmt: skip
+    if kernel.returncode not in (0, EXIT_NO_NETEM):
+        raise DeployError(f"netem in {container[:12]}: {kernel.stderr.strip()}")
+    return kernel.returncode == 0
