@@ -15,15 +15,18 @@ For every N (d = 3, K = 5 waypoints unless `--waypoints` says otherwise, no zomb
      A second fan-in sends real Reveal frames (signed envelope + MAC tags) that every
      receiver decodes and authenticates (`Decoder.decode_frame`), as a drone must: the
      floor of one phase;
-  3. samples every drone process's peak RSS (VmHWM), PSS and private dirty memory
+  3. counts the protocol frames published during the run (a listener on the router,
+     subscribed to the mission's protocol keys like any peer), per step and by phase;
+  4. samples every drone process's peak RSS (VmHWM), PSS and private dirty memory
      (/proc/<pid>/smaps_rollup) while it runs, and takes the launcher's start-up time
      from summary.json (invocation until every drone has logged `start`). The sampler
      is a thread at the lowest priority that reads smaps_rollup only every
      SMAPS_EVERY-th sweep: at N = 100 a sweep of it took 116 ms of CPU at full priority,
      which the swarm's consensus windows paid for and the fan-in's did not.
-It prints one JSON document. `--quick` flies N = 10 only, with 2 waypoints. Each step is
-one consensus sample, so comparing two versions of the code wants more waypoints than
-the issue's five: a p50 of five samples moves by 10-30 % between runs of the same code.
+It prints one JSON document. `--quick` flies N = 10 only, with 2 waypoints; `--no-fanin`
+skips step 2. Each step is one consensus sample, so comparing two versions of the code
+wants more waypoints than the issue's five: a p50 of five samples moves by 10-30 %
+between runs of the same code. `benchmarks/compare.py` runs this on two revisions.
 """
 
 from __future__ import annotations
@@ -94,7 +97,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.keep is not None and args.keep.exists() and any(args.keep.iterdir()):
         parser.error(f"--keep {args.keep} is not empty: give a new or empty directory")
     waypoints = 2 if args.quick else args.waypoints
-    rounds = 5 if args.quick else args.rounds
+    rounds = 0 if args.no_fanin else 5 if args.quick else args.rounds
     with contextlib.ExitStack() as stack:
         if args.keep is None:
             work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="geoswarm-bench-")))
@@ -120,6 +123,7 @@ def _parser() -> argparse.ArgumentParser:
         "--waypoints", type=int, default=5, help="steps per mission: one sample each"
     )
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--no-fanin", action="store_true", help="skip the bare fan-in baselines")
     parser.add_argument(
         "--keep",
         type=Path,
@@ -146,6 +150,8 @@ def measure(n: int, waypoints: int, rounds: int, work: Path) -> dict[str, Any]:
     figures: dict[str, Any] = {"n": n, "dim": 3, "waypoints": waypoints, "time_scale": scale}
     figures |= swarm
     for name, verify in (("fanin_ms", False), ("fanin_verified_ms", True)):
+        if not rounds:
+            continue
         fanin = fan_in(n, rounds, period, verify=verify)
         figures[name] = fanin
         suffix = "" if not verify else "_verified"
@@ -170,6 +176,9 @@ def fly(mission: Path, scale: float, flags: Sequence[str] = ()) -> dict[str, Any
     done = threading.Event()
     sampler = threading.Thread(target=_sample_drones, args=(mission, peaks, done), daemon=True)
     sampler.start()
+    frames = FrameCounter(mission)
+    counter = threading.Thread(target=frames.listen, args=(done,), daemon=True)
+    counter.start()
     try:
         launcher.wait(timeout=RUN_TIMEOUT_S)
     except subprocess.TimeoutExpired:
@@ -180,7 +189,9 @@ def fly(mission: Path, scale: float, flags: Sequence[str] = ()) -> dict[str, Any
             launcher.wait()
         done.set()
         sampler.join()
+        counter.join()
     summary = json.loads(summary_out.read_text())
+    steps = max(len(summary["steps"]), 1)
     return {
         "success": summary["success"],
         "outcome": summary["outcome"],
@@ -191,8 +202,60 @@ def fly(mission: Path, scale: float, flags: Sequence[str] = ()) -> dict[str, Any
         "wall_s": round(summary["wall_time_s"], 1),
         "mission_s": round(summary["mission_time_s"], 1),
         "consensus_ms": _percentiles(consensus_latencies(mission, summary)),
+        "messages": frames.figures(steps),
         **{f"{kind}_mib": _spread([p.get(kind, 0) for p in peaks.values()]) for kind in MEMORY},
     }
+
+
+class FrameCounter:
+    """Counts the protocol frames a run publishes, as a listener on its router sees them:
+    connected once the launcher has written processes.json (before the first step's
+    commitments: the drones still fly to their points), until the run is over."""
+
+    def __init__(self, mission: Path) -> None:
+        self.mission = mission
+        self.mission_id = json.loads((mission / "manifest.json").read_text())["mission_id"]
+        self.by_phase: dict[str, int] = {}
+        self.bytes = 0
+        self.connected = False
+
+    def listen(self, done: threading.Event) -> None:
+        router = None
+        while router is None and not done.wait(0.2):
+            router = _router_endpoint(mission=self.mission)
+        if router is None:
+            return
+        config = zenoh_config("client", connect=[router], multicast=False)
+        with zenoh.open(config) as session:
+            session.declare_subscriber(keys.all_messages(self.mission_id), self._on)
+            self.connected = True
+            done.wait()  # closing the session ends the subscription
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        parsed = keys.step_and_phase(self.mission_id, str(sample.key_expr))
+        phase = parsed[1] if parsed else "other"
+        self.by_phase[phase] = self.by_phase.get(phase, 0) + 1
+        self.bytes += len(sample.payload.to_bytes())
+
+    def figures(self, steps: int) -> dict[str, Any] | None:
+        if not self.connected:
+            return None
+        total = sum(self.by_phase.values())
+        return {
+            "total": total,
+            "per_step": round(total / steps, 1),
+            "bytes_per_step": round(self.bytes / steps),
+            "by_phase": dict(sorted(self.by_phase.items())),
+        }
+
+
+def _router_endpoint(mission: Path) -> str | None:
+    """The router's `--listen` endpoint, from the run's processes.json."""
+    for proc in _processes(mission):
+        argv = proc.get("argv") or []
+        if proc.get("role") == "router" and "--listen" in argv[:-1]:
+            return str(argv[argv.index("--listen") + 1])
+    return None
 
 
 def consensus_latencies(mission: Path, summary: dict[str, Any]) -> list[float]:

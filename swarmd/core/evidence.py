@@ -38,7 +38,7 @@ class Record:
 
     envelope: bytes
     message: Message
-    direct: bool  # False: only seen relayed inside someone's evidence
+    as_input: bool  # False: only seen quoted in someone's evidence, not taken as input
 
 
 @dataclass(frozen=True)
@@ -52,11 +52,14 @@ class Equivocation:
 
 
 def note(
-    records: dict[Slot, Record], message: Message, envelope: bytes, *, direct: bool
+    records: dict[Slot, Record], message: Message, envelope: bytes, *, as_input: bool
 ) -> Equivocation | Reason | None:
     """Remember the first message per slot.
 
-    None: the message is new (or the direct delivery of one seen only relayed) and
+    `as_input`: whether this copy is to be taken as input (a direct delivery, or a
+    relay's answer to an ask), not only as evidence.
+
+    None: the message is new (or the first copy as input of one seen only as evidence) and
     goes on. `Reason.DUPLICATE`: seen already, drop it. An `Equivocation`: the
     proof, and the message goes no further."""
     kind = kind_of(message)
@@ -66,12 +69,12 @@ def note(
     slot = (h.sender, h.step, h.attempt, kind)
     first = records.get(slot)
     if first is None:
-        records[slot] = Record(envelope, message, direct)
+        records[slot] = Record(envelope, message, as_input)
         return None
     if first.envelope != envelope and first.message != message:
         return Equivocation(h.sender, h.step, first.envelope, envelope)
-    if direct and not first.direct:
-        first.direct = True  # seen relayed before; this is the real delivery
+    if as_input and not first.as_input:
+        first.as_input = True  # seen as evidence before; this copy is the input
         return None
     return Reason.DUPLICATE
 
@@ -103,11 +106,13 @@ def notices_due(
     return due
 
 
-def take(node: Node, message: Message, envelope: bytes, *, direct: bool) -> list[ev.Action] | None:
+def take(
+    node: Node, message: Message, envelope: bytes, *, as_input: bool
+) -> list[ev.Action] | None:
     """Record a message for `node` (`note`). None: it goes on. Otherwise it stops
     here, with the actions that follow: none for a duplicate (counted), the proof and
     the exclusion for an equivocation."""
-    seen = note(node.records, message, envelope, direct=direct)
+    seen = note(node.records, message, envelope, as_input=as_input)
     if seen is None:
         return None
     if isinstance(seen, Reason):

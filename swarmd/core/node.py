@@ -32,7 +32,6 @@ from swarmd.core.messages import (
     Decide,
     DroneId,
     Message,
-    MessageKind,
     Reveal,
     Withdraw,
     commitment_digest,
@@ -95,10 +94,10 @@ class Node:
     # whole of the step before: the commit wait does not wait for the latter.
     heard: set[DroneId] = field(default_factory=set)
     quiet: frozenset[DroneId] = frozenset()
-    # Recovery (swarmd.core.recovery): answers given per (asker, step, attempt), when
-    # each of our messages was last sent again, and counts for the log.
+    # Recovery (swarmd.core.recovery): asks answered per (asker, step, attempt), when
+    # each message (ours, or a peer's we relayed) was last sent again, and counts.
     answered: Counter[tuple[DroneId, int, int]] = field(default_factory=Counter)
-    resent_at: dict[tuple[int, int, MessageKind], float] = field(default_factory=dict)
+    resent_at: dict[recovery.ResentSlot, float] = field(default_factory=dict)
     recovery: Counter[str] = field(default_factory=Counter)
     _out: list[ev.Action] = field(default_factory=list)
     _adoption_due: bool = False  # decisions arrived since the last adoption check
@@ -175,13 +174,15 @@ class Node:
         if sender in self.excluded:
             self.rejections[Reason.EXCLUDED_SENDER] += 1
             return
-        stopped = evidence.take(self, msg, event.envelope, direct=not event.relayed)
+        where = placement(msg, self.step, self.attempt, self.left_decision is not None)
+        # A relayed copy is evidence, and input too if it answers an ask (recovery).
+        usable = not event.relayed or recovery.usable_copy(msg, where)
+        stopped = evidence.take(self, msg, event.envelope, as_input=usable)
         if stopped is not None:
             self._out += stopped  # a duplicate, or an equivocation proved
             return
-        if event.relayed:
+        if not usable:
             return  # only ever evidence
-        where = placement(msg, self.step, self.attempt, self.left_decision is not None)
         if msg.header.step == self.step:
             self.heard.add(sender)
         if where is Placement.NOW:
@@ -224,7 +225,7 @@ class Node:
         msg, sender = event.message, event.message.header.sender
         if msg.header.step != self.step or sender == self.me or sender in self.excluded:
             return
-        if evidence.take(self, msg, event.envelope, direct=True) is not None:
+        if evidence.take(self, msg, event.envelope, as_input=True) is not None:
             return  # a duplicate (counted); an equivocation no longer changes anything
         if isinstance(msg, Ask):
             self._out += recovery.answer(self, msg, event.now)

@@ -18,38 +18,63 @@ commitment received directly has, so the reveal is accepted like any other.
 Reveals and Decides are asked for. A drone that is still missing the reveal of a
 member that committed (by our set, or listed in a revealer's), or the decisions of
 its peers while it waits to adopt, publishes an `Ask` naming them, at most MAX_ASKS
-times an attempt, ASK_SHARE of the phase's deadline apart. The named drones send
-their own message again, byte-identical (encoding is canonical and Ed25519
-deterministic), so it is a duplicate to whoever has it, never an equivocation, and it
-was published already, so an ask reveals nothing before its time. Each drone answers
-one asker at most MAX_ASKS times per step and attempt, and sends one message again at
-most once per RESEND_GAP_S, so a liar's asks cannot make it flood the swarm.
+times an attempt, ASK_SHARE of the phase's deadline apart. Two kinds of drone answer:
+
+- The named drone sends its own message again, byte-identical (encoding is canonical
+  and Ed25519 deterministic), so it is a duplicate to whoever has it, never an
+  equivocation, and it was published already, so an ask reveals nothing before its
+  time.
+- RELAYS_PER_ASK other drones, drawn afresh for every ask (`relayers`), quote their
+  signed copy of it in an `Evidence` (`relay_copies`). Links lose in bursts: the link
+  that lost the message is likely to lose the owner's answer too, while a third
+  drone's link is another link. The asker verifies the quoted envelope by its
+  owner's signature, exactly like a direct one, and takes it as input
+  (`usable_copy`); only Reveals and Decides of the attempt are ever taken so, never a
+  Commit, so a relay is no way around commit-reveal, and two different copies of one
+  slot are a proof of equivocation whichever way each came.
+
+Each drone answers one asker at most MAX_ASKS times per step and attempt, and sends one
+message (its own, or its copy of a peer's) at most once per RESEND_GAP_S, so a liar's
+asks cannot make it flood the swarm.
 """
 
 from __future__ import annotations
 
+import hashlib
+import struct
 from typing import TYPE_CHECKING
 
 from swarmd.core import events as ev
+from swarmd.core import evidence
 from swarmd.core.messages import (
     Ask,
+    Decide,
     DroneId,
+    Evidence,
+    Header,
     Message,
+    MessageKind,
     Reveal,
     bitmap_ids,
     frozen_set_digest,
     id_bitmap,
-    kind_of,
 )
 from swarmd.core.phases import Phase
+from swarmd.core.placement import Placement
+from swarmd.core.reasons import Reason
 from swarmd.core.round import Round, header
 
 if TYPE_CHECKING:
     from swarmd.core.node import Node
 
-MAX_ASKS = 3  # asks per attempt and phase, and answers per asker, step and attempt
+MAX_ASKS = 3  # asks per attempt and phase
+ASKS_PER_ATTEMPT = 2 * MAX_ASKS  # asks answered per asker, step and attempt (two phases ask)
+RELAYS_PER_ASK = 2  # drones that quote their copy of each message asked for
 ASK_SHARE = 0.2  # asks go out this share of the phase's deadline apart (1 s by default)
 RESEND_GAP_S = 0.25  # one message is sent again at most this often (it is broadcast)
+_RELAY_SEED = struct.Struct(">qqqqq")  # step, attempt, asker, owner, nth ask
+REVEAL, DECIDE = MessageKind.REVEAL, MessageKind.DECIDE
+ResentSlot = tuple[int, int, MessageKind, DroneId]  # step, attempt, kind, whose message
 
 
 # ---- commitments, by vouching ---------------------------------------------------------
@@ -163,29 +188,83 @@ def ask(node: Node) -> list[ev.Action]:
 
 
 def answer(node: Node, request: Ask, now: float) -> list[ev.Action]:
-    """What we send again for `request`: our Reveal and our Decide of its step and
-    attempt, if it names us and we published them (see the module docstring)."""
+    """What we send for `request`: our own Reveal and Decide of its step and attempt,
+    if it names us and we published them, and our copies of the named peers' where we
+    are among the ask's relayers (see the module docstring)."""
     h = request.header
     asked = (h.sender, h.step, h.attempt)
-    if node.me not in request.reveals and node.me not in request.decides:
-        return []
-    if node.answered[asked] >= MAX_ASKS:
+    nth = node.answered[asked]
+    if nth >= ASKS_PER_ATTEMPT:
         return []  # this asker has had its answers for this attempt
     node.answered[asked] += 1
     out: list[ev.Action] = []
     if node.me in request.reveals:
         own = _own_reveal(node, h.step, h.attempt)
-        if own is not None and _may_resend(node, own, now):
+        if own is not None and _may_resend(node, (h.step, h.attempt, REVEAL, node.me), now):
             out.append(ev.Publish(own))
     if node.me in request.decides:
         decision = node.left_decision
         if decision is not None and decision.header.step == h.step:
             decide = decision.decide
-            if _may_resend(node, decide, now):
+            if _may_resend(node, (h.step, decide.header.attempt, DECIDE, node.me), now):
                 decision.sent = True
                 out.append(ev.Publish(decide))
     node.recovery["answers_sent"] += len(out)
+    relayed = relay_copies(node, request, nth, now)
+    node.recovery["copies_relayed"] += len(relayed)
+    return out + relayed
+
+
+def relayers(roster: frozenset[DroneId], ask: Header, owner: DroneId, nth: int) -> list[DroneId]:
+    """The RELAYS_PER_ASK drones that quote `owner`'s message for the `nth` ask (from 0)
+    its sender made in `ask`'s step and attempt. Every drone draws the same ones from
+    those facts alone, a fresh draw for every ask (a silent liar drawn once is not
+    drawn for good), and never the asker or the owner."""
+    seed = _RELAY_SEED.pack(ask.step, ask.attempt, ask.sender, owner, nth)
+    candidates = sorted(roster - {ask.sender, owner})
+    rank = {d: hashlib.blake2b(seed + bytes((d,)), digest_size=8).digest() for d in candidates}
+    return sorted(candidates, key=rank.__getitem__)[:RELAYS_PER_ASK]
+
+
+def relay_copies(node: Node, request: Ask, nth: int, now: float) -> list[ev.Action]:
+    """An Evidence quoting our copy of each named peer's message, for the peers whose
+    relayers for this ask include us. It carries the asked step and attempt, so that
+    the asker places it where the copy belongs."""
+    h, me = request.header, node.me
+    out: list[ev.Action] = []
+    wanted = [(d, REVEAL) for d in request.reveals] + [(d, DECIDE) for d in request.decides]
+    for owner, kind in wanted:
+        if owner == me or me not in relayers(node.params.roster, h, owner, nth):
+            continue
+        held = _held_copy(node, owner, h, kind)
+        if held is None:
+            continue
+        if not _may_resend(node, (h.step, held.message.header.attempt, kind, owner), now):
+            continue
+        quoted = header(node.params.mission_id, h.step, h.attempt, me)
+        out.append(ev.Publish(Evidence(quoted, owner, (held.envelope,))))
     return out
+
+
+def usable_copy(message: Message, where: Placement | Reason) -> bool:
+    """Whether a copy quoted in someone's Evidence is taken as input, like a direct
+    delivery: a Reveal or Decide for the step and attempt we are in (a relay's answer
+    to an ask). Anything else quoted is only ever evidence."""
+    return where is Placement.NOW and isinstance(message, Reveal | Decide)
+
+
+def _held_copy(
+    node: Node, owner: DroneId, ask: Header, kind: MessageKind
+) -> evidence.Record | None:
+    """The signed envelope of `owner`'s message of `kind` we took in for the asked step
+    (and, for a Reveal, attempt; a Decide of any attempt decides the step)."""
+    if kind is REVEAL:
+        return node.records.get((owner, ask.step, ask.attempt, kind))
+    for attempt in range(node.params.max_retries + 1):
+        record = node.records.get((owner, ask.step, attempt, kind))
+        if record is not None:
+            return record
+    return None
 
 
 def _own_reveal(node: Node, step: int, attempt: int) -> Reveal | None:
@@ -195,12 +274,11 @@ def _own_reveal(node: Node, step: int, attempt: int) -> Reveal | None:
     return None
 
 
-def _may_resend(node: Node, message: Message, now: float) -> bool:
-    """At most once per RESEND_GAP_S per message: a resend reaches every asker."""
-    h = message.header
-    slot = (h.step, h.attempt, kind_of(message))
-    last = node.resent_at.get(slot)
+def _may_resend(node: Node, message: ResentSlot, now: float) -> bool:
+    """At most once per RESEND_GAP_S per message, ours or a peer's we relay: a resend
+    is broadcast, so it reaches every asker."""
+    last = node.resent_at.get(message)
     if last is not None and now - last < RESEND_GAP_S:
         return False
-    node.resent_at[slot] = now
+    node.resent_at[message] = now
     return True

@@ -46,6 +46,7 @@ from tests.unit.swarmd.core.test_node import (
     point,
     published,
     reach,
+    reach_decide,
     rejected,
     reveal,
     rx,
@@ -229,9 +230,10 @@ def test_a_drone_sends_its_reveal_again_byte_identical_and_rate_limited() -> Non
     assert again == [first]
     assert encode(again[0], SIGNERS[ME]) == encode(first, SIGNERS[ME])  # a duplicate
     assert not published(node.handle(rx(13.0 + gap / 2, ask_from(2, reveals=(0,)))), Reveal)
-    for k in (1, 2):
+    for k in range(1, recovery.ASKS_PER_ATTEMPT):
         node.handle(rx(13.0 + k * gap * 2, ask_from(1, reveals=(0,))))
-    assert not published(node.handle(rx(20.0, ask_from(1, reveals=(0,)))), Reveal)  # 4th ask
+    beyond = rx(20.0, ask_from(1, reveals=(0,)))  # one ask more than an honest drone makes
+    assert not published(node.handle(beyond), Reveal)
     assert not published(node.handle(rx(21.0, ask_from(3, reveals=(2,)))), Reveal)  # not us
 
 
@@ -258,6 +260,99 @@ def test_a_finished_drone_still_answers_for_the_final_step() -> None:
     assert published(node.handle(rx(21.0, Abstain(hdr(3, attempt=1), "x"))), type(decided))
     node.handle(rx(22.0, decide(4)))
     assert DroneId(4) in node.decisions  # the shell stops lingering once all decided
+
+
+# ---- relays: third drones quote their copy ------------------------------------------------
+
+
+def revealed_round(node: Node) -> float:
+    """Measure, take every commitment and every peer's reveal; we stay in the step
+    (drone 4's reveal never comes). Returns the time."""
+    measure(node, 10.0)
+    node.handle_all([rx(12.0, commit(peer)) for peer in PEERS])
+    node.handle(ev.Tick(12.0 + PARAMS.reveal_delay_s))
+    node.handle_all([rx(13.0, reveal(peer)) for peer in PEERS if peer != LOST])
+    assert phase(node) is Phase.REVEAL
+    return 13.0
+
+
+def asker_relayed_by(relayer: DroneId, owner: DroneId, nth: int = 0) -> DroneId:
+    """An asker for whose `nth` ask about `owner` `relayer` is a relayer."""
+    for asker in PEERS:
+        if asker not in (relayer, owner):
+            chosen = recovery.relayers(PARAMS.roster, hdr(asker), owner, nth)
+            if relayer in chosen:
+                return asker
+    raise AssertionError(f"drone {relayer} relays no asker's ask for {owner}")
+
+
+def test_relayers_are_the_same_everywhere_never_the_asker_or_owner_and_drawn_per_ask() -> None:
+    ask = hdr(1)
+    draws = [recovery.relayers(PARAMS.roster, ask, DroneId(2), nth) for nth in range(6)]
+    assert all(len(d) == recovery.RELAYS_PER_ASK for d in draws)
+    assert all(DroneId(1) not in d and DroneId(2) not in d for d in draws)
+    assert draws[0] == recovery.relayers(PARAMS.roster, hdr(1), DroneId(2), 0)
+    assert len({tuple(d) for d in draws}) > 1  # a silent relayer is not drawn for good
+
+
+def test_a_drawn_relayer_quotes_its_signed_copy_of_the_reveal_asked_for() -> None:
+    node = make_node()
+    at = revealed_round(node)
+    owner = DroneId(2)
+    asker = asker_relayed_by(ME, owner)
+    actions = node.handle(rx(at + 1, ask_from(asker, reveals=(owner,))))
+    (quoted,) = published(actions, Evidence)
+    assert quoted.accused == owner and quoted.envelopes == (envelope(reveal(owner)),)
+    assert quoted.header.step == 0 and quoted.header.attempt == 0
+    assert node.recovery["copies_relayed"] == 1
+    again = node.handle(rx(at + 1 + recovery.RESEND_GAP_S / 2, ask_from(asker, reveals=(owner,))))
+    assert not published(again, Evidence)  # that copy went out a moment ago
+
+
+def test_a_drone_relays_exactly_the_asks_it_is_drawn_for() -> None:
+    node = make_node()
+    at = revealed_round(node)
+    owner, asker = DroneId(2), DroneId(3)
+    drawn = []
+    for nth in range(recovery.ASKS_PER_ATTEMPT + 1):
+        request = rx(at + nth, ask_from(asker, reveals=(owner,)))
+        relayed = bool(published(node.handle(request), Evidence))
+        chosen = nth < recovery.ASKS_PER_ATTEMPT and ME in recovery.relayers(
+            PARAMS.roster, hdr(asker), owner, nth
+        )
+        assert relayed == chosen, nth
+        drawn.append(chosen)
+    assert any(drawn) and not all(drawn)  # this asker and owner exercise both cases
+
+
+def test_a_relayed_reveal_of_our_attempt_is_taken_like_a_direct_one() -> None:
+    node = make_node()
+    at = revealed_round(node)
+    relay = Evidence(hdr(1), LOST, (envelope(reveal(LOST)),))
+    node.handle_all([rx(at + 1, relay), rx(at + 1, reveal(LOST), relayed=True)])
+    assert node.step == 1  # every reveal in: solved and moved on
+    assert node.left_round is not None and LOST in node.left_round.reveals
+
+
+def test_a_relayed_reveal_that_breaks_its_commitment_is_refused_and_struck() -> None:
+    node = make_node()
+    at = revealed_round(node)
+    node.handle(rx(at + 1, reveal(LOST, pos=(1.0, 2.0)), relayed=True))
+    assert LOST not in node.round.reveals
+    assert rejected(node, "reveal_mismatch") == 1 and node.strikes[LOST] == 1
+
+
+def test_a_relayed_reveal_of_another_attempt_is_only_evidence() -> None:
+    node = make_node()
+    at = revealed_round(node)
+    node.handle(rx(at + 1, reveal(LOST, attempt=1), relayed=True))
+    assert LOST not in node.round.reveals and phase(node) is Phase.REVEAL
+
+
+def test_a_relayed_decision_counts_towards_adopting() -> None:
+    node = reach_decide()
+    actions = node.handle_all([rx(30.0, decide(1), relayed=True), rx(30.0, decide(2))])
+    assert node.step == 1 and published(actions, Withdraw) == []
 
 
 # ---- adopting before reporting -----------------------------------------------------------
@@ -311,8 +406,8 @@ def test_two_different_asks_in_one_attempt_are_no_equivocation() -> None:
     decoder = DECODER
     first, second = ask_from(1, reveals=(2,)), ask_from(1, reveals=(2, 3))
     records: dict = {}  # type: ignore[type-arg]
-    assert note(records, first, envelope(first), direct=True) is None
-    assert note(records, second, envelope(second), direct=True) is None
+    assert note(records, first, envelope(first), as_input=True) is None
+    assert note(records, second, envelope(second), as_input=True) is None
     proof = Evidence(hdr(3), DroneId(1), (envelope(first), envelope(second)))
     assert not verify_equivocation(proof, decoder)
 
