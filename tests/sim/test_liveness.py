@@ -9,14 +9,15 @@ decide itself; it adopts from its P + 1 ≤ T_s − 1 honest peers instead. (Wit
 stricter rule "adopt on T_s decisions" that case aborted; see the full-budget test.)
 Lost messages are recovered (swarmd.core.recovery, docs/protocol.md §8): a reveal whose
 commitment was lost counts once f + 1 revealers vouch for the commitment, and missing
-reveals and decisions are asked for again. Before that the limits were f ≤ budget with
-loss ≤ 0.5%, and no liars with loss ≤ 5%.
+reveals and decisions are asked for again, from their owner and from drawn relayers,
+whose links are other links than the one losing. Before that the limits were f ≤ budget
+with loss ≤ 0.5%, and no liars with loss ≤ 5%.
 
-The stated limits, for independent loss: f ≤ budget and loss ≤ 5% with commit-reveal
-(the default); no liars and loss ≤ 10%. Plain broadcast has no commitments to say who
-reported, so only decisions are asked for, and its limit at the budget stays 0.5%; so
-does the limit for loss in bursts, which recovery does not yet cover as well (the
-answer travels the link that is losing). The sweep's figures are in docs/protocol.md §6.
+The stated limits, with commit-reveal (the default): f ≤ budget and loss ≤ 5%, each copy
+lost independently or in Gilbert–Elliott bursts; no liars and loss ≤ 10%. Plain
+broadcast has no commitments to say who reported, so only decisions are asked for, and
+its limits stay 0.5% at the budget and 5% without liars. The sweep's figures (30/30 at
+5 % and 10 %, in bursts too) are in docs/protocol.md §6.
 The tests are derandomized (the same examples every run); the control, far beyond the
 limits, shows the assertion can fail.
 """
@@ -37,8 +38,8 @@ from swarmd.transport.memory import Partition
 from tests.sim.conftest import STRATEGIES, Flight, fly, mission, scenarios
 
 SLOW = [HealthCheck.too_slow, HealthCheck.filter_too_much]
-LOSS_AT_BUDGET = 0.05
-LOSS_AT_BUDGET_PLAIN_OR_BURSTS = 0.005
+LOSS_AT_BUDGET = 0.05  # independent or in bursts
+LOSS_AT_BUDGET_PLAIN = 0.005
 LOSS_WITHOUT_LIARS = 0.10
 LOSS_WITHOUT_LIARS_PLAIN = 0.05
 LOSS_FAR_BEYOND = 0.45  # the control: with recovery, a 21-drone swarm survives 30 % at times
@@ -75,7 +76,7 @@ def test_within_the_budget_and_the_loss_limit_the_mission_completes(
     planned, config = data.draw(
         scenarios(up_to_the_budget, strategies=st.just(strategy), loss=losses)
     )
-    assert_completes(fly(planned, capped(planned, config, LOSS_AT_BUDGET_PLAIN_OR_BURSTS)))
+    assert_completes(fly(planned, capped(planned, config, LOSS_AT_BUDGET_PLAIN)))
 
 
 @settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=SLOW)
@@ -93,7 +94,7 @@ def test_every_strategy_at_the_full_budget_n21_d2(strategy: str, commit_reveal: 
     planned = mission(21, 2, 2.0, 1, commit_reveal)
     zombies = planned.manifest.fault_budget
     config = SimConfig(zombies=zombies, strategy=strategy, loss=LOSS_AT_BUDGET, seed=7)
-    assert_completes(fly(planned, capped(planned, config, LOSS_AT_BUDGET_PLAIN_OR_BURSTS)))
+    assert_completes(fly(planned, capped(planned, config, LOSS_AT_BUDGET_PLAIN)))
 
 
 def test_full_budget_silent_liars_without_loss_completes() -> None:
@@ -106,7 +107,7 @@ def test_full_budget_silent_liars_without_loss_completes() -> None:
 
 @settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=SLOW)
 @given(
-    scenarios(up_to_the_budget, loss=st.just(LOSS_AT_BUDGET_PLAIN_OR_BURSTS)),
+    scenarios(up_to_the_budget, loss=st.just(LOSS_AT_BUDGET_PLAIN)),
     st.sampled_from((4.0, 16.0)),
 )
 def test_burst_loss_at_the_loss_limit_still_completes(
@@ -115,6 +116,18 @@ def test_burst_loss_at_the_loss_limit_still_completes(
     """The same mean loss in Gilbert–Elliott bursts: whole runs of a link's copies."""
     planned, config = scenario
     assert_completes(fly(planned, dataclasses.replace(config, burst_copies=burst_copies)))
+
+
+# Without relays (recovery.RELAYS_PER_ASK = 0) each of these aborted: the answers to a
+# drone's asks travelled the link whose burst had lost the message.
+@pytest.mark.parametrize(("plan_seed", "seed"), [(0, 1), (1, 0), (2, 1)])
+def test_long_bursts_at_the_budget_are_recovered_through_relays(plan_seed: int, seed: int) -> None:
+    planned = mission(21, 3, 2.0, plan_seed)
+    zombies = planned.manifest.fault_budget
+    bursts = SimConfig(zombies=zombies, strategy="withhold", loss=0.10, seed=seed, burst_copies=8.0)
+    flight = fly(planned, bursts)
+    assert_completes(flight)
+    assert flight.outcome.recovery["copies_relayed"] > 0
 
 
 # Each step's commitments and reveals of this plan fall around 28, 78 and 124 s.
