@@ -28,6 +28,7 @@ import os
 import statistics
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import time
 from collections.abc import Iterator, Sequence
@@ -61,13 +62,25 @@ def checkout(revision: str | None) -> Iterator[tuple[Path, str]]:
         tree = Path(tmp) / "tree"
         _git("worktree", "add", "--detach", str(tree), commit)
         try:
-            build = [sys.executable, "setup.py", "-q", "build_ext", "--inplace"]
-            built = subprocess.run(build, cwd=tree, capture_output=True, text=True, check=False)
-            if built.returncode != 0:  # the solver's numpy fallback would be measured
-                raise CompareError(f"building the kernels at {commit[:12]}: {built.stderr[-500:]}")
+            _build_kernels(tree, commit)
             yield tree, commit
         finally:
             _git("worktree", "remove", "--force", str(tree))
+
+
+def _build_kernels(tree: Path, commit: str) -> None:
+    """The solver's C kernels, compiled in `tree` as setup.py would (the numpy fallback
+    must not be what gets measured). Compiled directly: an old revision's pyproject may
+    not suit the setuptools installed now."""
+    source = tree / "swarmd" / "core" / "_kernels.c"
+    if not source.exists():
+        return  # a revision from before the kernels
+    target = source.with_name("_kernels" + (sysconfig.get_config_var("EXT_SUFFIX") or ".so"))
+    include = sysconfig.get_paths()["include"]
+    argv = ["cc", "-O2", "-std=c11", "-shared", "-fPIC", f"-I{include}", str(source)]
+    built = subprocess.run([*argv, "-o", str(target)], capture_output=True, text=True, check=False)
+    if built.returncode != 0:
+        raise CompareError(f"building the kernels at {commit[:12]}: {built.stderr[-500:]}")
 
 
 def run_once(tree: Path, script: Path, args: Sequence[str]) -> Json:
