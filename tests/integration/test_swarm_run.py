@@ -214,14 +214,15 @@ def test_lost_frames_are_recovered_over_zenoh_with_a_silent_liar_at_the_budget(
     mission_2d: Path, tmp_path: Path, runs: Runs
 ) -> None:
     """The recovery of swarmd.core.recovery over real Zenoh: at 8 % loss in every intake
-    and a silent liar at the budget, the honest drones ask for what they lost, answer,
-    vouch for lost commitments, and finish."""
+    and a silent liar at the budget, the honest drones ask for what they lost, answer and
+    relay, vouch for lost commitments, and finish."""
     mission = copy_mission(mission_2d, tmp_path / "recovering")
     flags = ["--test-drop-fraction", "0.08", "--seed", "5", "--zombies", "1"]
     code, summary = runs.start(mission, *flags, "--strategy", "withhold").finish()
     assert_safe(summary)
     recovery = summary["recovery"]
     assert recovery.get("asks_sent", 0) > 0 and recovery.get("answers_sent", 0) > 0, recovery
+    assert recovery.get("copies_relayed", 0) > 0, recovery  # third drones quote their copies
     honest = [d for d in range(7) if d not in summary["liars"]]
     exits = [e for d in honest for e in log_events(mission, d) if e["event"] == "exit"]
     asked = sum(e["recovery"].get("asks_sent", 0) for e in exits)
