@@ -20,8 +20,11 @@ Sections of the document:
 - liveness_vs_loss (with --loss-sweep): mission success against message loss, at f = 0
   and f = budget with silent liars (the strategy that leaves the least margin) and with
   colluding liars, with each copy lost independently and, at the same mean, in
-  Gilbert–Elliott bursts of BURST_COPIES copies of one link. `--liveness-only` runs this
-  section alone (`--losses` picks the loss rates).
+  Gilbert–Elliott bursts of BURST_COPIES copies of one link, and at a rate of its own
+  per directed link (uniform in [0, 2 × the mean], so a pair's two directions differ);
+  and, without loss, with one drone cut off from everyone for PARTITION_S at a seeded
+  moment of the mission. `--liveness-only` runs this section alone (`--losses` picks the
+  loss rates, `--models` the loss models).
 
 Timings are medians over repeated runs on whatever else the machine is doing; the
 1-minute load average is recorded beside them.
@@ -36,6 +39,7 @@ import functools
 import json
 import math
 import os
+import random
 import resource
 import statistics
 import sys
@@ -52,7 +56,9 @@ from launcher.results.provenance import code_state, machine
 from launcher.results.report import sim_summary
 from launcher.simulation.simulator import SimConfig, simulate
 from swarmd.core.geometry import solve
+from swarmd.core.messages import DroneId
 from swarmd.mission import StepPublic
+from swarmd.transport.memory import Partition
 
 Json = dict[str, Any]
 DRONES = 21
@@ -64,6 +70,8 @@ LEVELS = ("budget", "budget+1", "paper_bound", "majority")
 LOSSES = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1)
 OUTCOMES = ("success", "fake", "aborted")
 BURST_COPIES = 8.0  # the sweep's burst length, in copies of one link, at each mean loss
+MODELS = ("independent", "burst", "asymmetric", "partition")  # how the sweep's links lose
+PARTITION_S = 3.0  # how long the partition model cuts one drone off
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,7 +97,7 @@ class Job:
     sim_seed: int
     loss: float = 0.0
     control: str = ""  # "", "uncertified", "uncertified_no_ambiguity", "no_outlier_bound"
-    burst_copies: float | None = None  # loss in Gilbert–Elliott bursts this long (None: i.i.d.)
+    model: str = "independent"  # how links lose `loss` (MODELS)
 
 
 @functools.cache
@@ -148,6 +156,24 @@ def liars_at(level: str, budget: int, dim: int) -> int:
     }[level]
 
 
+def link_faults(job: Job, drones: int) -> dict[str, Any]:
+    """The SimConfig fields of `job.model` (see the module docstring), seeded by the job.
+    Per-link rates and partitions are built here from fields every simulator version
+    has, so that benchmarks/compare.py can fly the same links on older code."""
+    rng = random.Random(f"{job.plan_seed}/{job.sim_seed}/{job.model}")
+    if job.model == "burst":
+        return {"burst_copies": BURST_COPIES}
+    if job.model == "asymmetric":
+        pairs = [(a, b) for a in range(drones) for b in range(drones) if a != b]
+        rates = [(DroneId(a), DroneId(b), rng.uniform(0, 2 * job.loss)) for a, b in pairs]
+        return {"loss": 0.0, "link_loss": tuple(rates)}
+    if job.model == "partition":
+        start = rng.uniform(0.0, 120.0)  # a 3-step mission's commitments end near 130 s
+        cut = Partition(DroneId(rng.randrange(drones)), start, start + PARTITION_S)
+        return {"partitions": (cut,)}
+    return {}
+
+
 def run_job(job: Job) -> tuple[Job, int, str]:
     """One seeded mission: (job, liars, outcome) with outcome in OUTCOMES."""
     plan = planned(job.dim, job.plan_seed, job.waypoints, job.commit_reveal)
@@ -157,9 +183,8 @@ def run_job(job: Job) -> tuple[Job, int, str]:
     config = SimConfig(
         zombies=zombies,
         strategy=job.strategy,
-        loss=job.loss,
         seed=job.sim_seed,
-        burst_copies=job.burst_copies,
+        **{"loss": job.loss, **link_faults(job, plan.manifest.drones)},
     )
     with weakened_solver(job.control):
         result = simulate(plan.manifest, list(plan.clues), plan.truth, config)
@@ -257,33 +282,51 @@ def controls_table(effort: Effort, workers: int) -> list[Json]:
 LIVENESS_CELLS = (("none", "withhold"), ("budget", "withhold"), ("budget", "collude"))
 
 
-def liveness_table(effort: Effort, workers: int, losses: Sequence[float] = LOSSES) -> list[Json]:
+def liveness_table(
+    effort: Effort, workers: int, losses: Sequence[float] = LOSSES, models: Sequence[str] = MODELS
+) -> list[Json]:
     plans = effort.missions // effort.sims_per_plan
     jobs = [
-        Job(3, plan, effort.waypoints, True, strategy, level, sim, loss, burst_copies=burst)
+        Job(3, plan, effort.waypoints, True, strategy, level, sim, loss, model=model)
         for plan in range(plans)
         for level, strategy in LIVENESS_CELLS
-        for loss in losses
-        for burst in (None, BURST_COPIES)
+        for model, loss in _model_losses(models, losses)
         for sim in range(effort.sims_per_plan)
-        if loss > 0 or burst is None
     ]
-    cells: dict[tuple[str, str, float, float], list[tuple[Job, int, str]]] = {}
+    cells: dict[tuple[str, str, float, str], list[tuple[Job, int, str]]] = {}
     for row in run_all(jobs, workers):
         job = row[0]
-        key = (job.level, job.strategy, job.loss, job.burst_copies or 0.0)
-        cells.setdefault(key, []).append(row)
+        cells.setdefault((job.level, job.strategy, job.loss, job.model), []).append(row)
     return [
         {
             "dim": 3,
             "strategy": strategy,
             "level": level,
             "loss": loss,
-            "loss_model": f"burst {burst:g}" if burst else "independent",
+            "loss_model": _model_name(model),
             **cell_figures(rows),
         }
-        for (level, strategy, loss, burst), rows in sorted(cells.items())
+        for (level, strategy, loss, model), rows in sorted(cells.items())
     ]
+
+
+def _model_losses(models: Sequence[str], losses: Sequence[float]) -> list[tuple[str, float]]:
+    """(model, mean loss) cells: a loss of 0 is flown once, the partition without loss."""
+    cells = [("independent", 0.0)] if 0.0 in losses and "independent" in models else []
+    for model in models:
+        if model == "partition":
+            cells.append((model, 0.0))
+        else:
+            cells += [(model, loss) for loss in losses if loss > 0]
+    return cells
+
+
+def _model_name(model: str) -> str:
+    if model == "burst":
+        return f"burst {BURST_COPIES:g}"
+    if model == "partition":
+        return f"partition {PARTITION_S:g} s"
+    return model
 
 
 def timed_mission(waypoints: int, zombies: int, runs: int) -> Json:
@@ -403,6 +446,15 @@ def _losses(text: str) -> tuple[float, ...]:
     return values
 
 
+def _models(text: str) -> tuple[str, ...]:
+    """`--models`: comma-separated names from MODELS."""
+    names = tuple(part.strip() for part in text.split(","))
+    unknown = [n for n in names if n not in MODELS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"unknown loss model {unknown}: give {', '.join(MODELS)}")
+    return names
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print its JSON document to stdout."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
@@ -413,6 +465,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--liveness-only", action="store_true", help="only liveness against loss")
     parser.add_argument(
         "--losses", type=_losses, default=LOSSES, help="comma-separated loss rates in [0, 1)"
+    )
+    parser.add_argument(
+        "--models", type=_models, default=MODELS, help=f"comma-separated: {', '.join(MODELS)}"
     )
     args = parser.parse_args(argv)
     for flag, value in (("--missions", args.missions), ("--workers", args.workers)):
@@ -428,7 +483,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "benchmark": "sim_liveness",
             "machine": {**machine(), "load_average_1m": os.getloadavg()[0]},
             "code": code,
-            "liveness_vs_loss": liveness_table(effort, workers, args.losses),
+            "liveness_vs_loss": liveness_table(effort, workers, args.losses, args.models),
             "elapsed_s": round(time.perf_counter() - started, 1),
         }
     else:
