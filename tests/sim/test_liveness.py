@@ -14,7 +14,8 @@ whose links are other links than the one losing. Before that the limits were f �
 with loss ≤ 0.5%, and no liars with loss ≤ 5%.
 
 The stated limits, with commit-reveal (the default): f ≤ budget and loss ≤ 5%, each copy
-lost independently or in Gilbert–Elliott bursts; no liars and loss ≤ 10%. Plain
+lost independently, in Gilbert–Elliott bursts, or at a rate of its own per directed link
+(mean 5%); no liars and loss ≤ 10%. A drone cut off for 3 s rejoins. Plain
 broadcast has no commitments to say who reported, so only decisions are asked for, and
 its limits stay 0.5% at the budget and 5% without liars. The sweep's figures (30/30 at
 5 % and 10 %, in bursts too) are in docs/protocol.md §6.
@@ -25,6 +26,7 @@ limits, shows the assertion can fail.
 from __future__ import annotations
 
 import dataclasses
+import random
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -128,6 +130,26 @@ def test_long_bursts_at_the_budget_are_recovered_through_relays(plan_seed: int, 
     flight = fly(planned, bursts)
     assert_completes(flight)
     assert flight.outcome.recovery["copies_relayed"] > 0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_asymmetric_links_at_the_budget_complete(seed: int) -> None:
+    """Every directed link loses at a rate of its own, uniform in [0, 2 × 5 %]: a drone
+    may hear a peer well and be heard by it badly."""
+    planned = mission(21, 3, 2.0, seed)
+    rng = random.Random(seed)
+    n = planned.manifest.drones
+    links = tuple(
+        (DroneId(a), DroneId(b), rng.uniform(0, 2 * LOSS_AT_BUDGET))
+        for a in range(n)
+        for b in range(n)
+        if a != b
+    )
+    zombies = planned.manifest.fault_budget
+    config = SimConfig(zombies=zombies, strategy="withhold", seed=seed, link_loss=links)
+    flight = fly(planned, config)
+    assert flight.outcome.messages_lost > 0
+    assert_completes(flight)
 
 
 # Each step's commitments and reveals of this plan fall around 28, 78 and 124 s.
