@@ -12,7 +12,8 @@ are built without sch_netem). `emulate` is the stand-in: it sends every outgoing
 packet of the container to an NFQUEUE (iptables) and gives each its verdict itself,
 dropping it with probability L/100 and releasing the rest after a delay drawn
 uniformly from [D - J, D + J] ms, as netem's default distribution does. It runs
-until SIGTERM, then removes its rule. `clear` undoes either.
+until SIGTERM, then removes its rule; it keeps a count of the packets it saw and
+dropped in STATS. `clear` undoes either, and says what the stand-in dropped.
 
 The NFQUEUE protocol is spoken over a raw netlink socket (no C library): bind the
 queue, receive each packet's id (metadata only, never the payload), send a verdict.
@@ -40,6 +41,11 @@ from types import FrameType
 
 EXIT_NO_NETEM = 3
 PIDFILE = Path("/run/geoswarm-netem.pid")
+# The stand-in's "dropped D of P packets", rewritten every STATS_PERIOD_S: a container
+# whose drone has exited has lost its stand-in too (killed with it), but docker cp
+# still reads the file from the stopped container.
+STATS = Path("/run/geoswarm-netem.stats")
+STATS_PERIOD_S = 0.5
 QUEUE_NUM = 7
 QUEUE_MAXLEN = 8192
 NETLINK_NETFILTER = 12
@@ -93,8 +99,24 @@ def clear() -> int:
             time.sleep(0.05)
     while _run(["iptables", "-w", "-D", *RULE]).returncode == 0:
         pass  # a rule an emulator killed with SIGKILL left behind
-    print("netem: cleared")
+    print(f"netem: cleared{_stand_in_stats()}")
     return 0
+
+
+def _stand_in_stats() -> str:
+    """'; dropped D of P packets' from the stand-in that ran here, if one did."""
+    try:
+        said = STATS.read_text().strip()
+    except OSError:
+        return ""
+    STATS.unlink(missing_ok=True)
+    return f"; {said}"
+
+
+def _write_stats(counts: list[int]) -> None:
+    staged = STATS.with_suffix(".tmp")
+    staged.write_text(f"dropped {counts[0]} of {counts[1]} packets\n")
+    staged.replace(STATS)  # whole or not at all, for a reader at any moment
 
 
 def _run(argv: list[str]) -> subprocess.CompletedProcess[str]:
@@ -196,19 +218,34 @@ def emulate(delay_ms: float, jitter_ms: float, loss_pct: float) -> int:
         return 1
     PIDFILE.write_text(str(os.getpid()))
     print(f"netem: emulating delay {delay_ms} ± {jitter_ms} ms, loss {loss_pct} %", flush=True)
+    counts = [0, 0]  # dropped, seen
     try:
-        _serve(queue, delay_ms / 1e3, jitter_ms / 1e3, loss_pct / 100, stop)
+        _serve(queue, delay_ms / 1e3, jitter_ms / 1e3, loss_pct / 100, stop=stop, counts=counts)
     finally:
         _run(["iptables", "-w", "-D", *RULE])
         PIDFILE.unlink(missing_ok=True)
+        _write_stats(counts)
     return 0
 
 
-def _serve(queue: Queue, delay_s: float, jitter_s: float, loss: float, stop: list[int]) -> None:
+def _serve(
+    queue: Queue,
+    delay_s: float,
+    jitter_s: float,
+    loss: float,
+    *,
+    stop: list[int],
+    counts: list[int],
+) -> None:
+    """Verdicts until `stop`; `counts` is [dropped, seen], kept up to date (and in STATS)."""
     rng = random.Random()
     held: list[tuple[float, int]] = []
+    written_at = 0.0
     while not stop:
         now = time.monotonic()
+        if now - written_at >= STATS_PERIOD_S:
+            _write_stats(counts)
+            written_at = now
         while held and held[0][0] <= now:
             queue.verdict(heapq.heappop(held)[1], accept=True)
         timeout = max(0.0, held[0][0] - now) if held else 0.5
@@ -218,7 +255,9 @@ def _serve(queue: Queue, delay_s: float, jitter_s: float, loss: float, stop: lis
                 continue
             now = time.monotonic()
             for packet in _arrivals(queue):
+                counts[1] += 1
                 if rng.random() < loss:
+                    counts[0] += 1
                     queue.verdict(packet, accept=False)
                 else:
                     due = now + max(0.0, rng.uniform(delay_s - jitter_s, delay_s + jitter_s))

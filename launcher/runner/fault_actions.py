@@ -17,9 +17,13 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 from launcher.deploy.docker import DeployError, docker
+from launcher.deploy.netem import STATS as STAND_IN_FILE
 from launcher.runner.compose import BACKBONE
 from launcher.runner.containers import ContainerSwarm
 from launcher.runner.faults import Fault
@@ -29,6 +33,7 @@ from swarmd.core.messages import DroneId
 NETEM = ["python3", "-m", "launcher.deploy.netem"]
 EXIT_NO_NETEM = 3
 NETEM_TIMEOUT_S = 30.0
+STAND_IN_STATS = re.compile(r"dropped (\d+) of (\d+) packets")  # launcher.deploy.netem clear
 
 
 class LocalFaults:
@@ -141,24 +146,58 @@ class ContainerFaults:
     def _apply_netem(self, fault: Fault) -> str:
         shape = ["--delay-ms", repr(fault.delay_ms), "--jitter-ms", repr(fault.jitter_ms)]
         shape += ["--loss-pct", repr(fault.loss_pct)]
-        used = set()
-        kernel = True  # until a container finds no netem: they all run on the host's kernel
-        for container in self._drones(fault):
-            kernel = kernel and _kernel_netem(container, shape)
-            if kernel:
-                used.add("kernel netem")
-                continue
-            # The stand-in at once: a docker exec less per drone (~0.4 s each on a busy host).
-            docker("exec", "--detach", "--user", "0", container, *NETEM, "emulate", *shape,
-                   timeout_s=NETEM_TIMEOUT_S)  # fmt: skip
-            used.add("NFQUEUE stand-in (no sch_netem in this kernel)")
+        first, *rest = self._drones(fault)
+        # Every container runs on the host's kernel: one probe says whether it has netem.
+        # The rest at once, in parallel: a drone's loss then starts within about a second
+        # of the first's, not some 0.4 s of docker exec later per drone.
+        if _kernel_netem(first, shape):
+            used = {"kernel netem"}
+            used |= set(_each(rest, lambda c: _kernel_or_stand_in(c, shape)))
+        else:
+            used = set(_each([first, *rest], lambda c: _stand_in(c, shape)))
         return f"{', '.join(sorted(used))} on drone(s) {list(fault.drones)}"
 
     def _undo_netem(self, fault: Fault) -> str:
-        for container in self._drones(fault):
-            docker("exec", "--user", "0", container, *NETEM, "clear", check=False,
-                   timeout_s=NETEM_TIMEOUT_S)  # fmt: skip
-        return "netem cleared"
+        said = _each(self._drones(fault), _clear_netem)
+        dropped = seen = 0
+        for found in (STAND_IN_STATS.search(line) for line in said):
+            if found is not None:
+                dropped, seen = dropped + int(found[1]), seen + int(found[2])
+        if not seen:
+            return "netem cleared"
+        share = f"{100 * dropped / seen:.1f} %"
+        return f"netem cleared; the stand-in dropped {dropped} of {seen} packets ({share})"
+
+
+def _each(containers: list[str], act: Callable[[str], str]) -> list[str]:
+    """`act` on every container at once (docker exec is mostly waiting); what each said."""
+    if not containers:
+        return []
+    with ThreadPoolExecutor(max_workers=len(containers)) as pool:
+        return list(pool.map(act, containers))
+
+
+def _kernel_or_stand_in(container: str, shape: list[str]) -> str:
+    return "kernel netem" if _kernel_netem(container, shape) else _stand_in(container, shape)
+
+
+def _stand_in(container: str, shape: list[str]) -> str:
+    docker("exec", "--detach", "--user", "0", container, *NETEM, "emulate", *shape,
+           timeout_s=NETEM_TIMEOUT_S)  # fmt: skip
+    return "NFQUEUE stand-in (no sch_netem in this kernel)"
+
+
+def _clear_netem(container: str) -> str:
+    """What `netem clear` said; for a container that has exited (its drone done, its
+    stand-in gone with it), the stand-in's last count, read from the stopped container
+    (docker cp writes a tar stream, which holds the file's one line verbatim)."""
+    cleared = docker("exec", "--user", "0", container, *NETEM, "clear", check=False,
+                     timeout_s=NETEM_TIMEOUT_S)  # fmt: skip
+    if cleared.returncode == 0:
+        return cleared.stdout.strip()
+    copied = docker("cp", f"{container}:{STAND_IN_FILE}", "-", check=False,
+                    timeout_s=NETEM_TIMEOUT_S)  # fmt: skip
+    return copied.stdout if copied.returncode == 0 else ""
 
 
 def _kernel_netem(container: str, shape: list[str]) -> bool:

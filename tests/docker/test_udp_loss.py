@@ -3,11 +3,12 @@
 Over tcp/ links a lost packet is retransmitted by TCP and the protocol never sees
 it. Over udp/ (`swarm run --transport udp`) zenoh retransmits nothing, even for
 messages published reliably: a datagram the network drops is a message lost for
-every receiver. This flies the 7-drone, d = 2 mission in containers over udp/ with
-netem loss on every drone's outgoing packets from step 0 on (kernel netem, or the
-NFQUEUE stand-in where the kernel has no sch_netem), and asserts it completes with
-no wrong decision *and* that the drones recovered what was lost (asks answered,
-commitments vouched for): with recovery broken, the lost messages would go missing.
+every receiver. This flies a 7-drone, d = 2, 5-waypoint mission in containers over
+udp/ with netem loss on every drone's outgoing packets from step 0 on (kernel netem,
+or the NFQUEUE stand-in where the kernel has no sch_netem, which counts what it
+dropped), and asserts it completes with no wrong decision *and* that the drones
+recovered what was lost (asks answered, commitments vouched for): with recovery
+broken, the counters stay at zero and the lost messages stay missing.
 
 The loss starts at step 0, once every drone has joined, not before: zenoh does not
 retransmit its declarations either, and a lost subscriber or token declaration
@@ -17,6 +18,7 @@ About 50 s after the image is built.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -27,15 +29,18 @@ pytestmark = [pytest.mark.docker, pytest.mark.timeout(900)]
 
 DRONES = 7
 LOSS_PCT = 10.0
+WAYPOINTS = 5
 # Lost messages the recovery shows: a reveal or decision asked for and sent again, a
-# commitment accepted on its revealers' vouching. (Each drone sends some 20 messages at
-# 3 waypoints; at 10 % loss a run without one lost has a probability below 1e-6.)
+# commitment accepted on its revealers' vouching. At 3 waypoints one run of four at 10 %
+# asked only once (the stand-in dropped some 25 packets a run, keep-alives among them);
+# 5 waypoints give it more to lose for 6 s more.
 RECOVERED = ("asks_sent", "answers_sent", "commits_vouched", "copies_relayed")
 
 
 @pytest.fixture(scope="module")
 def mission7(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return plan(tmp_path_factory.mktemp("m7"), drones=DRONES, dim=2, waypoints=3, faults=1, seed=1)
+    directory = tmp_path_factory.mktemp("m7")
+    return plan(directory, drones=DRONES, dim=2, waypoints=WAYPOINTS, faults=1, seed=1)
 
 
 def test_a_mission_over_udp_with_real_packet_loss_completes_by_recovering(
@@ -54,5 +59,8 @@ def test_a_mission_over_udp_with_real_packet_loss_completes_by_recovering(
     assert_safe(summary)
     recovery = summary["recovery"]
     print(f"\nrecovery at {LOSS_PCT:g} % loss over udp/: {recovery}; {fault['detail']}")
+    if "NFQUEUE" in fault["detail"]:  # the stand-in counts what it dropped; kernel netem not
+        dropped = re.search(r"dropped (\d+) of (\d+) packets", fault["detail"])
+        assert dropped is not None and int(dropped[1]) > 0, fault["detail"]
     assert sum(recovery.get(k, 0) for k in RECOVERED) > 0, recovery
     assert recovery.get("asks_sent", 0) > 0 or recovery.get("commits_vouched", 0) > 0, recovery
