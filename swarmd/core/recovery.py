@@ -109,12 +109,15 @@ def vouch(node: Node) -> list[tuple[Reveal, bytes]]:
     for voucher, (bitmap, digest) in r.vouchers.items():
         if voucher in node.excluded:
             continue
-        listed = bitmap_ids(bitmap)
-        named = [d for d in listed if d in support]
-        if not named or any(d not in known for d in listed):
-            continue  # vouches for none of them, or we cannot check it yet
-        if frozen_set_digest({d: known[d] for d in listed}) == digest:
-            for drone in named:
+        if voucher not in r.verdicts:
+            listed = bitmap_ids(bitmap)
+            if any(d not in known for d in listed):
+                continue  # we cannot check it yet
+            # Final: every commitment it lists is known now, and none of them changes.
+            matched = frozen_set_digest({d: known[d] for d in listed}) == digest
+            r.verdicts[voucher] = tuple(listed) if matched else ()
+        for drone in r.verdicts[voucher]:
+            if drone in support:
                 support[drone] += 1
     needed = node.params.fault_budget_at(node.step, len(node.members)) + 1
     accepted = []

@@ -60,6 +60,9 @@ class Round:
     # (reveal, envelope, the commitment it claims to open), the last hashed once.
     unvouched: dict[DroneId, tuple[Reveal, bytes, bytes]] = field(default_factory=dict)
     vouched: dict[DroneId, bytes] = field(default_factory=dict)
+    # Each voucher's checked digest: the drones it vouches for (() if it matched nothing),
+    # once every commitment it lists is known (checked once: none of them changes).
+    verdicts: dict[DroneId, tuple[DroneId, ...]] = field(default_factory=dict)
     frozen_bitmap: bytes | None = None  # `id_bitmap(commits)`, once frozen
     asks_sent: Counter[str] = field(default_factory=Counter)  # asks due so far, by phase
 
