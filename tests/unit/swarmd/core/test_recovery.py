@@ -325,6 +325,17 @@ def test_a_drone_relays_exactly_the_asks_it_is_drawn_for() -> None:
     assert any(drawn) and not all(drawn)  # this asker and owner exercise both cases
 
 
+def test_a_drone_that_moved_on_relays_from_the_step_it_left() -> None:
+    node = make_node()
+    at = revealed_round(node)
+    node.handle(rx(at + 0.5, reveal(LOST)))
+    assert node.step == 1
+    owner = DroneId(2)
+    asker = asker_relayed_by(ME, owner)
+    (quoted,) = published(node.handle(rx(at + 1, ask_from(asker, reveals=(owner,)))), Evidence)
+    assert quoted.header.step == 0 and quoted.envelopes == (envelope(reveal(owner)),)
+
+
 def test_a_relayed_reveal_of_our_attempt_is_taken_like_a_direct_one() -> None:
     node = make_node()
     at = revealed_round(node)
