@@ -1,7 +1,7 @@
 """Real packet loss over Zenoh's UDP transport: the protocol's recovery, not TCP's.
 
-Over tcp/ links a lost packet is retransmitted by TCP and the protocol never sees
-it. Over udp/ (`swarm run --transport udp`) zenoh retransmits nothing, even for
+Over tcp/ links TCP retransmits a lost packet and the protocol sees only a delay.
+Over udp/ (`swarm run --transport udp`) zenoh retransmits nothing, even for
 messages published reliably: a datagram the network drops is a message lost for
 every receiver. This flies a 7-drone, d = 2, 5-waypoint mission in containers over
 udp/ with netem loss on every drone's outgoing packets from step 0 on (kernel netem,
