@@ -2,7 +2,8 @@
 
     swarm deploy build [--rebuild] [--base IMAGE] [--json]
     swarm deploy compose DIR [--zombies F --strategy S --emitters FILE --faults FILE]
-                             [--out FILE] [--image TAG] [--no-tls] [flags of `swarm run`]
+                             [--out FILE] [--image TAG] [--no-tls] [--transport tcp|udp]
+                             [flags of `swarm run`]
     swarm deploy certs DIR [--emitters FILE] [--observer NAME ...] [--router-host HOST ...]
                            [--days N]
 
@@ -42,6 +43,7 @@ from launcher.deploy.image import ensure_image
 from launcher.mission_dir import check_writable
 from launcher.runner import compose as compose_file
 from launcher.runner.faults import load_schedule
+from launcher.runner.links import TRANSPORTS
 from swarmd.config import to_mapping
 from swarmd.errors import ConfigError
 from swarmd.transport import tls
@@ -71,6 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     write.add_argument("--out", type=Path, help="default DIR/deploy/docker-compose.yml")
     write.add_argument("--image", help="image tag (default geoswarm:<version>)")
     write.add_argument("--no-tls", action="store_true", help="plain TCP, no certificates or ACL")
+    write.add_argument(
+        "--transport", choices=TRANSPORTS, default="tcp", help="the drones' links (udp: no TLS)"
+    )
     write.set_defaults(deploy_handler=_compose)
     certs = sub.add_parser("certs", help="issue the mission's CA and certificates (DIR/tls)")
     certs.add_argument("mission", type=Path, help="mission directory written by `swarm plan`")

@@ -103,6 +103,17 @@ def test_containers_over_udp_dial_the_router_on_udp_which_also_listens_on_tcp(
         assert "--tls" not in services[f"drone-{i}"]["command"]
 
 
+def test_deploy_compose_writes_udp_links_and_refuses_them_under_tls(
+    mission_2d: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "compose.yml"
+    argv = ["deploy", "compose", str(mission_2d), "--transport", "udp", "--out", str(out)]
+    assert cli.main(argv) == 2
+    assert capsys.readouterr().err.strip().endswith("add --no-tls") and not out.exists()
+    assert cli.main([*argv, "--no-tls"]) == 0
+    assert "udp/router:7447" in out.read_text()
+
+
 def test_a_drone_on_udp_batches_one_datagram_per_frame_and_refuses_tls() -> None:
     def batch(endpoint: str) -> int:
         config = zenoh_config("client", connect=[endpoint])
