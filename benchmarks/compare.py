@@ -51,11 +51,10 @@ def _git(*args: str) -> str:
 
 
 @contextlib.contextmanager
-def checkout(revision: str | None) -> Iterator[tuple[Path, str]]:
-    """(source tree, commit) of `revision`, in a temporary worktree; None: this one."""
+def checkout(revision: str | None) -> Iterator[Path]:
+    """The source tree of `revision`, in a temporary worktree; None: this one."""
     if revision is None:
-        dirty = bool(_git("status", "--porcelain", "--", "swarmd", "launcher", "adversary"))
-        yield ROOT, _git("rev-parse", "HEAD") + (" (uncommitted changes)" if dirty else "")
+        yield ROOT
         return
     commit = _git("rev-parse", "--verify", f"{revision}^{{commit}}")
     with tempfile.TemporaryDirectory(prefix="geoswarm-compare-") as tmp:
@@ -63,9 +62,18 @@ def checkout(revision: str | None) -> Iterator[tuple[Path, str]]:
         _git("worktree", "add", "--detach", str(tree), commit)
         try:
             _build_kernels(tree, commit)
-            yield tree, commit
+            yield tree
         finally:
             _git("worktree", "remove", "--force", str(tree))
+
+
+def revision_of(tree: Path) -> str:
+    """The commit checked out in `tree`, and whether the measured packages differ from it
+    (this checkout's working tree may change between runs)."""
+    commit = _git("-C", str(tree), "rev-parse", "HEAD")
+    packages = ("swarmd", "launcher", "adversary")
+    dirty = _git("-C", str(tree), "status", "--porcelain", "--", *packages)
+    return commit + (" (uncommitted changes)" if dirty else "")
 
 
 def _build_kernels(tree: Path, commit: str) -> None:
@@ -86,7 +94,7 @@ def _build_kernels(tree: Path, commit: str) -> None:
 def run_once(tree: Path, script: Path, args: Sequence[str]) -> Json:
     """The benchmark's JSON document, with `tree`'s packages first on PYTHONPATH."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(tree), _inherited()]))}
-    started = time.perf_counter()
+    revision, started = revision_of(tree), time.perf_counter()
     done = subprocess.run(
         [sys.executable, str(script), *args], env=env, capture_output=True, text=True, check=False
     )
@@ -94,6 +102,7 @@ def run_once(tree: Path, script: Path, args: Sequence[str]) -> Json:
         raise CompareError(f"{script.name} on {tree}: exit {done.returncode}: {done.stderr[-800:]}")
     document: Json = json.loads(done.stdout)
     document["compare_wall_s"] = round(time.perf_counter() - started, 1)
+    document["compare_revision"] = revision
     return document
 
 
@@ -152,6 +161,10 @@ def _swarms(before: list[Json], after: list[Json]) -> list[Json]:
     return rows
 
 
+def _revisions(docs: list[Json]) -> list[str]:
+    return sorted({d["compare_revision"] for d in docs})
+
+
 def _median(values: Any) -> float | None:
     present = [v for v in values if v is not None]
     return round(statistics.median(present), 1) if present else None
@@ -172,8 +185,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"{command[0]}: no such benchmark script")
     if args.rounds < 1:
         parser.error(f"--rounds must be at least 1, not {args.rounds}")
+    for flag, revision in (("--before", args.before), ("--after", args.after)):
+        try:
+            if revision is not None:
+                _git("rev-parse", "--verify", f"{revision}^{{commit}}")
+        except CompareError:
+            parser.error(f"{flag} {revision}: not a revision of this repository")
     try:
-        with checkout(args.before) as (old_tree, old), checkout(args.after) as (new_tree, new):
+        with checkout(args.before) as old_tree, checkout(args.after) as new_tree:
             runs: dict[str, list[Json]] = {"before": [], "after": []}
             for _ in range(args.rounds):
                 runs["before"].append(run_once(old_tree, script, command[1:]))
@@ -184,8 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     document = {
         "benchmark": "compare",
         "command": command,
-        "before": {"revision": old, "runs": runs["before"]},
-        "after": {"revision": new, "runs": runs["after"]},
+        **{side: {"revisions": _revisions(docs), "runs": docs} for side, docs in runs.items()},
         "side_by_side": side_by_side(runs["before"], runs["after"]),
     }
     json.dump(document, sys.stdout, indent=1)
