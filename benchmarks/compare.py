@@ -12,7 +12,8 @@ Each revision is checked out into a temporary git worktree (the working tree as 
 stands for `--after` by default), with the solver's C kernels built there. The
 benchmark script is always this checkout's, so both revisions are measured by the
 same code; only the measured packages (swarmd, launcher, adversary) come from the
-revision, first on PYTHONPATH, and every process the script starts inherits them.
+revision: the script runs in the revision's tree with it first on PYTHONPATH, and every
+process the script starts inherits both.
 The runs alternate (before, after, before, ...), so a drift in the machine's load
 falls on both. Prints {"before": ..., "after": ..., "side_by_side": ...}, where
 `side_by_side` pairs the headline figures of the documents it knows (the liveness
@@ -95,9 +96,10 @@ def run_once(tree: Path, script: Path, args: Sequence[str]) -> Json:
     """The benchmark's JSON document, with `tree`'s packages first on PYTHONPATH."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(tree), _inherited()]))}
     revision, started = revision_of(tree), time.perf_counter()
-    done = subprocess.run(
-        [sys.executable, str(script), *args], env=env, capture_output=True, text=True, check=False
-    )
+    # In the tree: a process it starts with `python -m` puts its working directory first
+    # on sys.path, ahead of PYTHONPATH, and must import the tree's packages, not ours.
+    argv = [sys.executable, str(script), *args]
+    done = subprocess.run(argv, cwd=tree, env=env, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise CompareError(f"{script.name} on {tree}: exit {done.returncode}: {done.stderr[-800:]}")
     document: Json = json.loads(done.stdout)
