@@ -71,7 +71,7 @@ def apply(node: Node, effect: Effect, firing: Firing) -> list[ev.Action]:
         abstained = ev.Abstained(node.step, node.attempt, firing.why, *node.solved_with)
         return [ev.Publish(Abstain(own_header(node), firing.why)), abstained]
     if effect is Effect.ASK:
-        return recovery.ask(node)
+        return recovery.ask(node, now)
     if effect is Effect.SETTLE_REPORT:
         return settle_report(node, now)
     return _ending(node, effect, firing)

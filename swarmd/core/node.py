@@ -31,6 +31,7 @@ from swarmd.core.messages import (
     Commit,
     Decide,
     DroneId,
+    Evidence,
     Message,
     Reveal,
     Withdraw,
@@ -199,6 +200,8 @@ class Node:
             self.rejections[where] += 1
 
     def _route(self, msg: Message, event: ev.Received) -> None:
+        if not isinstance(msg, Ask | Evidence):
+            self.round.news_at = event.now  # asks wait while the attempt still has news
         if isinstance(msg, Commit):
             self._count(self.round.add_commit(msg.header.sender, msg.digest))
             early = self.round.early.pop(msg.header.sender, None)

@@ -24,8 +24,9 @@ times an attempt, ASK_SHARE of the phase's deadline apart. Two kinds of drone an
   and Ed25519 deterministic), so it is a duplicate to whoever has it, never an
   equivocation, and it was published already, so an ask reveals nothing before its
   time.
-- RELAYS_PER_ASK other drones, drawn afresh for every ask (`relayers`), quote their
-  signed copy of it in an `Evidence` (`relay_copies`). Links lose in bursts: the link
+- From an asker's second ask of the attempt on, RELAYS_PER_ASK other drones, drawn
+  afresh for every ask (`relayers`), quote their signed copy of it in an `Evidence`
+  (`relay_copies`). Links lose in bursts: the link
   that lost the message is likely to lose the owner's answer too, while a third
   drone's link is another link. The asker verifies the quoted envelope by its
   owner's signature, exactly like a direct one, and takes it as input
@@ -159,9 +160,14 @@ def missing(node: Node) -> tuple[tuple[DroneId, ...], tuple[DroneId, ...]]:
 
 
 def ask_due_at(node: Node) -> float | None:
-    """When our next ask falls due (None: all MAX_ASKS of this phase have). Whether
-    anything is missing is only asked then (`ask`): in REVEAL something always is until
-    the phase ends, and the check costs a pass over the members."""
+    """When our next ask falls due (None: all MAX_ASKS of this phase have): a gap after
+    the latest of the phase's start, our last ask and the attempt's last news from a
+    peer (`Round.news_at`). What
+    still trickles in is late, not lost: on a loaded machine at n = 50 a phase's fan-in
+    outlasts the first gap, and asking then made every drone ask, answer and relay
+    (650-890 frames a step against 150). Whether anything is missing is only asked
+    when the ask falls due (`ask`): in REVEAL something always is until the phase ends,
+    and the check costs a pass over the members."""
     r, p = node.round, node.params
     sent = r.asks_sent[node.phase.value]
     if sent >= MAX_ASKS:
@@ -172,13 +178,14 @@ def ask_due_at(node: Node) -> float | None:
         start, gap = node.phase_since, ASK_SHARE * p.decide_timeout_s
     else:
         return None
-    return start + gap * (sent + 1)
+    return max(start, r.asked_at or start, r.news_at or start) + gap
 
 
-def ask(node: Node) -> list[ev.Action]:
+def ask(node: Node, now: float) -> list[ev.Action]:
     """The ask that fell due: an Ask for what is missing now (nothing if nothing is)."""
     asking_in = node.phase.value
     node.round.asks_sent[asking_in] += 1  # the slot is used, whether or not we ask
+    node.round.asked_at = now
     reveals, decides = missing(node)
     if not reveals and not decides:
         return []
@@ -235,6 +242,8 @@ def relay_copies(node: Node, request: Ask, nth: int, now: float) -> list[ev.Acti
     the asker places it where the copy belongs."""
     h, me = request.header, node.me
     out: list[ev.Action] = []
+    if nth == 0:
+        return out  # the owner alone answers a first ask; relays mend what that did not
     wanted = [(d, REVEAL) for d in request.reveals] + [(d, DECIDE) for d in request.decides]
     for owner, kind in wanted:
         if owner == me or me not in relayers(node.params.roster, h, owner, nth):

@@ -65,6 +65,8 @@ class Round:
     verdicts: dict[DroneId, tuple[DroneId, ...]] = field(default_factory=dict)
     frozen_bitmap: bytes | None = None  # `id_bitmap(commits)`, once frozen
     asks_sent: Counter[str] = field(default_factory=Counter)  # asks due so far, by phase
+    news_at: float | None = None  # when a peer's message of this attempt last came in
+    asked_at: float | None = None  # when our last ask fell due
 
     @property
     def frozen(self) -> bool:

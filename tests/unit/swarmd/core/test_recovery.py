@@ -157,9 +157,12 @@ def revealing_without(node: Node, lost: DroneId) -> float:
     measure(node, 10.0)
     node.handle_all([rx(12.0, commit(peer)) for peer in PEERS])  # COMMITS_IN at 12
     node.handle(ev.Tick(12.0 + PARAMS.reveal_delay_s))
-    node.handle_all([rx(12.5, reveal(peer)) for peer in PEERS if peer != lost])
+    node.handle_all([rx(LAST_NEWS, reveal(peer)) for peer in PEERS if peer != lost])
     assert phase(node) is Phase.REVEAL
     return 12.0 + PARAMS.reveal_delay_s
+
+
+LAST_NEWS = 12.5  # when `revealing_without`'s reveals come in
 
 
 def test_a_missing_reveal_is_asked_for_at_most_max_asks_times() -> None:
@@ -167,20 +170,38 @@ def test_a_missing_reveal_is_asked_for_at_most_max_asks_times() -> None:
     revealed_at = revealing_without(node, LOST)
     gap = recovery.ASK_SHARE * PARAMS.reveal_timeout_s
     asks: list[Ask] = []
-    for k in range(1, recovery.MAX_ASKS + 1):
-        assert node.next_deadline() == revealed_at + k * gap
-        asks += published(node.handle(ev.Tick(revealed_at + k * gap)), Ask)
+    due = max(revealed_at, LAST_NEWS) + gap  # a gap after the phase's start and the news
+    for _ in range(recovery.MAX_ASKS):
+        assert node.next_deadline() == due
+        asks += published(node.handle(ev.Tick(due)), Ask)
+        due += gap  # and after our last ask
     assert [(a.reveals, a.decides) for a in asks] == [((LOST,), ())] * recovery.MAX_ASKS
     assert node.next_deadline() == 12.0 + PARAMS.reveal_timeout_s  # no fourth ask
     tick_out(node)
     assert phase(node) is not Phase.REVEAL
 
 
+def test_nothing_is_asked_while_the_attempt_still_has_news() -> None:
+    node = make_node()
+    measure(node, 10.0)
+    node.handle_all([rx(12.0, commit(peer)) for peer in PEERS])
+    node.handle(ev.Tick(12.0 + PARAMS.reveal_delay_s))
+    gap = recovery.ASK_SHARE * PARAMS.reveal_timeout_s
+    late = 12.2 + gap / 2
+    for peer in PEERS[:-1]:  # a slow fan-in: one reveal every half gap
+        actions = node.handle(rx(late, reveal(peer)))
+        assert not published(actions, Ask) and node.next_deadline() == late + gap
+        late += gap / 2
+    (ask,) = published(node.handle(ev.Tick(late - gap / 2 + gap)), Ask)
+    assert ask.reveals == (PEERS[-1],)
+
+
 def test_the_answer_to_an_ask_completes_the_round() -> None:
     node = make_node()
-    revealed_at = revealing_without(node, LOST)
-    node.handle(ev.Tick(revealed_at + recovery.ASK_SHARE * PARAMS.reveal_timeout_s))
-    node.handle(rx(revealed_at + 1.1, reveal(LOST)))  # sent again by drone 4
+    revealing_without(node, LOST)
+    asked_at = LAST_NEWS + recovery.ASK_SHARE * PARAMS.reveal_timeout_s
+    node.handle(ev.Tick(asked_at))
+    node.handle(rx(asked_at + 0.1, reveal(LOST)))  # sent again by drone 4
     assert node.step == 1 and node.left_round is not None
     assert LOST in node.left_round.reveals
 
@@ -199,7 +220,7 @@ def test_an_abstainer_asks_for_the_decisions_it_lacks() -> None:
     node.handle(rx(node.phase_since + 0.1, Abstain(hdr(3), "ambiguous")))
     node.handle(rx(node.phase_since + 0.1, decide(1)))
     due = node.next_deadline()
-    assert due == node.phase_since + recovery.ASK_SHARE * PARAMS.decide_timeout_s
+    assert due == node.phase_since + 0.1 + recovery.ASK_SHARE * PARAMS.decide_timeout_s
     (ask,) = published(node.handle(ev.Tick(due)), Ask)
     assert ask.decides == (2, 4) and ask.reveals == ()
 
@@ -276,14 +297,17 @@ def revealed_round(node: Node) -> float:
     return 13.0
 
 
-def asker_relayed_by(relayer: DroneId, owner: DroneId, nth: int = 0) -> DroneId:
-    """An asker for whose `nth` ask about `owner` `relayer` is a relayer."""
+def relayed_by(relayer: DroneId, nths: tuple[int, ...]) -> tuple[DroneId, DroneId]:
+    """(asker, owner of a reveal we hold) such that `relayer` is drawn for each of the
+    asker's `nths` asks about it."""
     for asker in PEERS:
-        if asker not in (relayer, owner):
-            chosen = recovery.relayers(PARAMS.roster, hdr(asker), owner, nth)
-            if relayer in chosen:
-                return asker
-    raise AssertionError(f"drone {relayer} relays no asker's ask for {owner}")
+        for owner in PEERS:
+            if len({asker, owner, relayer, LOST}) < 4:
+                continue
+            drawn = [recovery.relayers(PARAMS.roster, hdr(asker), owner, n) for n in nths]
+            if all(relayer in chosen for chosen in drawn):
+                return asker, owner
+    raise AssertionError(f"drone {relayer} is drawn for no such asks")
 
 
 def test_relayers_are_the_same_everywhere_never_the_asker_or_owner_and_drawn_per_ask() -> None:
@@ -298,14 +322,15 @@ def test_relayers_are_the_same_everywhere_never_the_asker_or_owner_and_drawn_per
 def test_a_drawn_relayer_quotes_its_signed_copy_of_the_reveal_asked_for() -> None:
     node = make_node()
     at = revealed_round(node)
-    owner = DroneId(2)
-    asker = asker_relayed_by(ME, owner)
-    actions = node.handle(rx(at + 1, ask_from(asker, reveals=(owner,))))
+    asker, owner = relayed_by(ME, nths=(1, 2))
+    first = node.handle(rx(at + 1, ask_from(asker, reveals=(owner,))))
+    assert not published(first, Evidence)  # a first ask is for the owner alone
+    actions = node.handle(rx(at + 2, ask_from(asker, reveals=(owner,))))
     (quoted,) = published(actions, Evidence)
     assert quoted.accused == owner and quoted.envelopes == (envelope(reveal(owner)),)
     assert quoted.header.step == 0 and quoted.header.attempt == 0
     assert node.recovery["copies_relayed"] == 1
-    again = node.handle(rx(at + 1 + recovery.RESEND_GAP_S / 2, ask_from(asker, reveals=(owner,))))
+    again = node.handle(rx(at + 2 + recovery.RESEND_GAP_S / 2, ask_from(asker, reveals=(owner,))))
     assert not published(again, Evidence)  # that copy went out a moment ago
 
 
@@ -317,9 +342,9 @@ def test_a_drone_relays_exactly_the_asks_it_is_drawn_for() -> None:
     for nth in range(recovery.ASKS_PER_ATTEMPT + 1):
         request = rx(at + nth, ask_from(asker, reveals=(owner,)))
         relayed = bool(published(node.handle(request), Evidence))
-        chosen = nth < recovery.ASKS_PER_ATTEMPT and ME in recovery.relayers(
+        chosen = 0 < nth < recovery.ASKS_PER_ATTEMPT and ME in recovery.relayers(
             PARAMS.roster, hdr(asker), owner, nth
-        )
+        )  # never for a first ask: the owner answers that alone
         assert relayed == chosen, nth
         drawn.append(chosen)
     assert any(drawn) and not all(drawn)  # this asker and owner exercise both cases
@@ -330,9 +355,9 @@ def test_a_drone_that_moved_on_relays_from_the_step_it_left() -> None:
     at = revealed_round(node)
     node.handle(rx(at + 0.5, reveal(LOST)))
     assert node.step == 1
-    owner = DroneId(2)
-    asker = asker_relayed_by(ME, owner)
-    (quoted,) = published(node.handle(rx(at + 1, ask_from(asker, reveals=(owner,)))), Evidence)
+    asker, owner = relayed_by(ME, nths=(1,))
+    node.handle(rx(at + 1, ask_from(asker, reveals=(owner,))))
+    (quoted,) = published(node.handle(rx(at + 2, ask_from(asker, reveals=(owner,)))), Evidence)
     assert quoted.header.step == 0 and quoted.envelopes == (envelope(reveal(owner)),)
 
 
