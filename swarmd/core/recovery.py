@@ -18,7 +18,9 @@ commitment received directly has, so the reveal is accepted like any other.
 Reveals and Decides are asked for. A drone that is still missing the reveal of a
 member that committed (by our set, or listed in a revealer's), or the decisions of
 its peers while it waits to adopt, publishes an `Ask` naming them, at most MAX_ASKS
-times an attempt, ASK_SHARE of the phase's deadline apart. Two kinds of drone answer:
+times an attempt and phase, each ASK_SHARE of the phase's deadline after the last ask and
+after the attempt's last news (what still trickles in is late, not lost). Two kinds of
+drone answer:
 
 - The named drone sends its own message again, byte-identical (encoding is canonical
   and Ed25519 deterministic), so it is a duplicate to whoever has it, never an
