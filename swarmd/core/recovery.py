@@ -164,12 +164,12 @@ def missing(node: Node) -> tuple[tuple[DroneId, ...], tuple[DroneId, ...]]:
 def ask_due_at(node: Node) -> float | None:
     """When our next ask falls due (None: all MAX_ASKS of this phase have): a gap after
     the latest of the phase's start, our last ask and the attempt's last news from a
-    peer (`Round.news_at`). What
-    still trickles in is late, not lost: on a loaded machine at n = 50 a phase's fan-in
-    outlasts the first gap, and asking then made every drone ask, answer and relay
-    (650-890 frames a step against 150). Whether anything is missing is only asked
-    when the ask falls due (`ask`): in REVEAL something always is until the phase ends,
-    and the check costs a pass over the members."""
+    peer (`Round.news_at`). What still trickles in is late, not lost: on a loaded
+    machine at n = 50 a phase's fan-in outlasts the first gap, and asking then made
+    every drone ask, answer and relay (650-890 frames a step against 150). Whether
+    anything is missing is only asked when the ask falls due (`ask`): in REVEAL
+    something always is until the phase ends, and the check costs a pass over the
+    members."""
     r, p = node.round, node.params
     sent = r.asks_sent[node.phase.value]
     if sent >= MAX_ASKS:
@@ -180,7 +180,7 @@ def ask_due_at(node: Node) -> float | None:
         start, gap = node.phase_since, ASK_SHARE * p.decide_timeout_s
     else:
         return None
-    return max(start, r.asked_at or start, r.news_at or start) + gap
+    return max(t for t in (start, r.asked_at, r.news_at) if t is not None) + gap
 
 
 def ask(node: Node, now: float) -> list[ev.Action]:
@@ -262,8 +262,8 @@ def relay_copies(node: Node, request: Ask, nth: int, now: float) -> list[ev.Acti
 
 def usable_copy(message: Message, where: Placement | Reason) -> bool:
     """Whether a copy quoted in someone's Evidence is taken as input, like a direct
-    delivery: a Reveal or Decide for the step and attempt we are in (a relay's answer
-    to an ask). Anything else quoted is only ever evidence."""
+    delivery: a Reveal of the step and attempt we are in, or a Decide of the step (a
+    relay's answer to an ask). Anything else quoted is only ever evidence."""
     return where is Placement.NOW and isinstance(message, Reveal | Decide)
 
 
