@@ -21,8 +21,9 @@ class Tick:
 class Received:
     """A decoded, signature-checked message and the envelope it came in.
 
-    `relayed` marks an envelope that arrived inside someone's Evidence: it is used
-    only to detect equivocation, never as protocol input.
+    `relayed` marks an envelope that arrived inside someone's Evidence: it is used to
+    detect equivocation, and as protocol input only where it answers an ask (a Reveal
+    or Decide of our attempt: `swarmd.core.recovery.usable_copy`).
     """
 
     now: float
