@@ -170,15 +170,20 @@ class Outsider:
 
     def _track(self, key: str, payload: bytes) -> None:
         """Follow the mission's step (only a verified envelope may move it on: other
-        outsiders' keys lie) and keep frames to replay."""
+        outsiders' keys lie) and keep frames to replay: genuine ones only, signed by a
+        drone (the public keys are in the manifest). Another outsider's flood on the
+        same keys would otherwise fill the queue, and the drones' own frames would be
+        replayed too late to matter, if ever."""
         slot = keys.step_and_phase(self.mission, key)
-        if slot is None:
+        replaying = self.attack.mode == "replay"
+        if slot is None or not (replaying or slot[0] > self.step):
             return
-        if slot[0] > self.step:
-            with contextlib.suppress(PeerMisbehaved, ValueError):
-                message = self.decoder.decode(codec.unframe(payload, self.decoder.roster))
-                self.step = max(self.step, message.header.step)
-        if self.attack.mode == "replay" and slot[0] <= self.step:
+        try:
+            message = self.decoder.decode(codec.unframe(payload, self.decoder.roster))
+        except (PeerMisbehaved, ValueError):
+            return
+        self.step = max(self.step, message.header.step)
+        if replaying and slot[0] <= self.step:
             self.recorded.append((key, payload, slot[0]))
             self._recorded_total += 1
             self.fresh.append((key, payload))
