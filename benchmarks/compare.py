@@ -94,7 +94,8 @@ def _build_kernels(tree: Path, commit: str) -> None:
 
 def run_once(tree: Path, script: Path, args: Sequence[str]) -> Json:
     """The benchmark's JSON document, with `tree`'s packages first on PYTHONPATH."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(tree), _inherited()]))}
+    inherited = os.environ.get("PYTHONPATH", "")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(tree), inherited]))}
     revision, started = revision_of(tree), time.perf_counter()
     # In the tree: a process it starts with `python -m` puts its working directory first
     # on sys.path, ahead of PYTHONPATH, and must import the tree's packages, not ours.
@@ -106,10 +107,6 @@ def run_once(tree: Path, script: Path, args: Sequence[str]) -> Json:
     document["compare_wall_s"] = round(time.perf_counter() - started, 1)
     document["compare_revision"] = revision
     return document
-
-
-def _inherited() -> str:
-    return os.environ.get("PYTHONPATH", "")
 
 
 def side_by_side(before: list[Json], after: list[Json]) -> list[Json]:

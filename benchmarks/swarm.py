@@ -43,6 +43,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -215,14 +216,14 @@ class FrameCounter:
     def __init__(self, mission: Path) -> None:
         self.mission = mission
         self.mission_id = json.loads((mission / "manifest.json").read_text())["mission_id"]
-        self.by_phase: dict[str, int] = {}
+        self.by_phase: Counter[str] = Counter()
         self.bytes = 0
         self.connected = False
 
     def listen(self, done: threading.Event) -> None:
         router = None
         while router is None and not done.wait(0.2):
-            router = _router_endpoint(mission=self.mission)
+            router = _router_endpoint(self.mission)
         if router is None:
             return
         config = zenoh_config("client", connect=[router], multicast=False)
@@ -234,7 +235,7 @@ class FrameCounter:
     def _on(self, sample: zenoh.Sample) -> None:
         parsed = keys.step_and_phase(self.mission_id, str(sample.key_expr))
         phase = parsed[1] if parsed else "other"
-        self.by_phase[phase] = self.by_phase.get(phase, 0) + 1
+        self.by_phase[phase] += 1
         self.bytes += len(sample.payload.to_bytes())
 
     def figures(self, steps: int) -> dict[str, Any] | None:
