@@ -57,8 +57,8 @@ from swarmd import codec, eventlog
 from swarmd.codec import Decoder
 from swarmd.core.messages import DroneId, Header, MessageKind, Reveal
 from swarmd.crypto import MAC_BYTES, PairwiseMacs, Signer
-from swarmd.transport import keys
-from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
+from swarmd.transport import keys, tls
+from swarmd.transport.zenoh_bus import ZenohBus, tls_client_config, zenoh_config
 
 # Wall deadlines shrink with the time scale (wall = mission / scale); the scale is
 # picked so that the shortest protocol deadline (reveal and decide, 5 mission s)
@@ -171,13 +171,15 @@ def fly(mission: Path, scale: float, flags: Sequence[str] = ()) -> dict[str, Any
     argv += ["--time-scale", str(scale), *flags]
     # A file, not a pipe: the summary outgrows a pipe's buffer long before we read it.
     summary_out = mission.parent / f"{mission.name}.summary.json"
+    # The last flight's names its router, on a port nobody listens on any more.
+    (mission / "results" / "processes.json").unlink(missing_ok=True)
     with summary_out.open("wb") as out:
         launcher = subprocess.Popen(argv, stdout=out, stderr=subprocess.DEVNULL)
     peaks: dict[int, dict[str, int]] = {}
     done = threading.Event()
     sampler = threading.Thread(target=_sample_drones, args=(mission, peaks, done), daemon=True)
     sampler.start()
-    frames = FrameCounter(mission)
+    frames = FrameCounter(mission, mission / "tls" if "--tls" in flags else None)
     counter = threading.Thread(target=frames.listen, args=(done,), daemon=True)
     counter.start()
     try:
@@ -211,10 +213,11 @@ def fly(mission: Path, scale: float, flags: Sequence[str] = ()) -> dict[str, Any
 class FrameCounter:
     """Counts the protocol frames a run publishes, as a listener on its router sees them:
     connected once the launcher has written processes.json (before the first step's
-    commitments: the drones still fly to their points), until the run is over."""
+    commitments: the drones still fly to their points), until the run is over. Under
+    TLS (`tls_dir`) it dials as the launcher, whom the router's ACL lets listen."""
 
-    def __init__(self, mission: Path) -> None:
-        self.mission = mission
+    def __init__(self, mission: Path, tls_dir: Path | None = None) -> None:
+        self.mission, self.tls_dir = mission, tls_dir
         self.mission_id = json.loads((mission / "manifest.json").read_text())["mission_id"]
         self.by_phase: Counter[str] = Counter()
         self.bytes = 0
@@ -224,13 +227,26 @@ class FrameCounter:
         router = None
         while router is None and not done.wait(0.2):
             router = _router_endpoint(self.mission)
-        if router is None:
+        session = None
+        while session is None and router is not None and not done.is_set():
+            try:  # the router may not listen yet: processes.json comes first
+                session = zenoh.open(self._config(router))
+            except zenoh.ZError:
+                done.wait(0.2)
+                router = _router_endpoint(self.mission)
+        if session is None:
             return
-        config = zenoh_config("client", connect=[router], multicast=False)
-        with zenoh.open(config) as session:
+        with session:
             session.declare_subscriber(keys.all_messages(self.mission_id), self._on)
             self.connected = True
             done.wait()  # closing the session ends the subscription
+
+    def _config(self, router: str) -> zenoh.Config:
+        if self.tls_dir is None:
+            return zenoh_config("client", connect=[router], multicast=False)
+        cert = tls.cert_path(self.tls_dir, tls.LAUNCHER)
+        key = tls.key_path(self.tls_dir, tls.LAUNCHER)
+        return tls_client_config(self.tls_dir / tls.CA_CERT, cert, key, [router])
 
     def _on(self, sample: zenoh.Sample) -> None:
         parsed = keys.step_and_phase(self.mission_id, str(sample.key_expr))
