@@ -36,6 +36,9 @@ NOT_EMPTY = str(Path(__file__).parent)  # --keep must not mix with an earlier ru
         ("containers", ["--sizes", "3"], "at least 4"),
         ("tls", ["--sizes", "10,x"], "comma-separated integers"),
         ("tls", ["--repeats", "0"], "--repeats at least 1"),
+        ("flood_capacity", ["--listeners", "0"], "--listeners must be 1 to 255"),
+        ("flood_capacity", ["--rate", "nan"], "must be positive"),
+        ("flood_capacity", ["--seconds", "-1"], "must be positive"),
     ],
 )
 def test_a_bad_flag_is_refused_with_exit_2(
