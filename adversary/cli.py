@@ -58,7 +58,8 @@ from swarmd.mission import Clue, Manifest, load_clue, load_manifest, protocol_pa
 from swarmd.rfauth import Credential, load_credential
 from swarmd.rfenv import EMITTER_TTL_S
 from swarmd.transport import keys, tls
-from swarmd.transport.zenoh_bus import publisher_session, zenoh_config
+from swarmd.transport.session_config import zenoh_config
+from swarmd.transport.zenoh_bus import publisher_session
 from swarmd.vehicle import rf
 
 EXIT_USAGE = 2

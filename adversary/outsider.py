@@ -55,7 +55,7 @@ from swarmd.crypto import Signer
 from swarmd.daemon import EXIT_CRASHED
 from swarmd.errors import ConfigError, TransportError
 from swarmd.mission import load_clue, load_manifest
-from swarmd.transport.zenoh_bus import tls_client_config, zenoh_config
+from swarmd.transport.session_config import tls_client_config, zenoh_config
 
 EXIT_REFUSED = 1
 CONNECT_TIMEOUT_S = 2.0  # a router that is up refuses at once; this is for one starting

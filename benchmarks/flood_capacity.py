@@ -44,7 +44,8 @@ from swarmd.core.messages import DroneId, MessageKind
 from swarmd.crypto import PairwiseMacs, Signer
 from swarmd.mission import load_clue, load_manifest
 from swarmd.transport import keys
-from swarmd.transport.zenoh_bus import ZenohBus, publisher_session, zenoh_config
+from swarmd.transport.session_config import zenoh_config
+from swarmd.transport.zenoh_bus import ZenohBus, publisher_session
 
 PROBE_MAGIC = b"probe"
 MAX_LISTENERS = 255  # the roster's last drone is the probe

@@ -18,7 +18,8 @@ import time
 
 from swarmd.core.messages import DroneId, MessageKind
 from swarmd.transport import keys
-from swarmd.transport.zenoh_bus import publisher_session, zenoh_config
+from swarmd.transport.session_config import zenoh_config
+from swarmd.transport.zenoh_bus import publisher_session
 
 TICK_S = 0.002
 

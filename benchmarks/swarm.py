@@ -58,7 +58,8 @@ from swarmd.codec import Decoder
 from swarmd.core.messages import DroneId, Header, MessageKind, Reveal
 from swarmd.crypto import MAC_BYTES, PairwiseMacs, Signer
 from swarmd.transport import keys, tls
-from swarmd.transport.zenoh_bus import ZenohBus, tls_client_config, zenoh_config
+from swarmd.transport.session_config import tls_client_config, zenoh_config
+from swarmd.transport.zenoh_bus import ZenohBus
 
 # Wall deadlines shrink with the time scale (wall = mission / scale); the scale is
 # picked so that the shortest protocol deadline (reveal and decide, 5 mission s)

@@ -48,7 +48,8 @@ from swarmd.mission import Clue, Manifest, load_clue, load_manifest
 from swarmd.observers import DroneObservers, check_gcs_url
 from swarmd.screen import Screen
 from swarmd.transport import keys, tls
-from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, ZenohBus, zenoh_config
+from swarmd.transport.session_config import DEFAULT_LEASE_S, zenoh_config
+from swarmd.transport.zenoh_bus import ZenohBus
 from swarmd.vehicle import kinematic as _kinematic  # noqa: F401 - registers 'kinematic'
 from swarmd.vehicle.autopilot import ON_FINISH, AutopilotOptions, AutopilotVehicle
 from swarmd.vehicle.base import VEHICLES, VehicleSpec, make_vehicle, spec_for

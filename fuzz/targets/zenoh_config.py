@@ -1,4 +1,4 @@
-"""The Zenoh config builder (`swarmd.transport.zenoh_bus.zenoh_config`): flags and a file.
+"""The Zenoh config builder (`swarmd.transport.session_config.zenoh_config`): flags and a file.
 
 An input is a line of flags, then the user's config file (`--zenoh-config`):
 
@@ -20,7 +20,7 @@ from typing import Any
 
 from fuzz.common import PARSED, Harness, Scratch
 from swarmd.errors import ConfigError
-from swarmd.transport import zenoh_bus
+from swarmd.transport import session_config
 
 EXTS = ("json5", "json", "yaml")
 
@@ -41,7 +41,7 @@ class _Builder:
             kwargs["tls_files"] = self.tls_files
         mode = kwargs.pop("mode", "client")
         try:
-            zenoh_bus.zenoh_config(mode, **kwargs)
+            session_config.zenoh_config(mode, **kwargs)
         except ConfigError:
             return "ConfigError"
         return PARSED
@@ -70,7 +70,7 @@ def _flags(line: str) -> dict[str, Any]:
 
 def _tls_files(workdir: Path) -> object | None:
     """The TLS files argument, if `zenoh_config` takes one (issue 19 adds it)."""
-    if "tls_files" not in inspect.signature(zenoh_bus.zenoh_config).parameters:
+    if "tls_files" not in inspect.signature(session_config.zenoh_config).parameters:
         return None
     from swarmd.transport import tls
 

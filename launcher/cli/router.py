@@ -24,7 +24,7 @@ from swarmd.errors import ConfigError
 from swarmd.mission import load_manifest
 from swarmd.transport import acl, tls
 from swarmd.transport.router import DEFAULT_LISTEN, router_config, run_router
-from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S
+from swarmd.transport.session_config import DEFAULT_LEASE_S
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

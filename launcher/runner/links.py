@@ -9,7 +9,7 @@ same port number for UDP.
 Zenoh retransmits nothing on a udp/ link: a lost datagram's messages are lost, even
 those published reliably, so the protocol's own recovery is all there is
 (docs/deploy.md, "Real packet loss over UDP"). The drones' batches are sized to one
-datagram per Ethernet frame (`swarmd.transport.zenoh_bus.UDP_BATCH_BYTES`). Zenoh's
+datagram per Ethernet frame (`swarmd.transport.session_config.UDP_BATCH_BYTES`). Zenoh's
 TLS runs over TCP: udp/ carries no TLS, and `check_transport` refuses the pair.
 """
 

@@ -2,7 +2,7 @@
 
 Theory of operation
 -------------------
-Zenoh's runtime threads (one, in a drone: `zenoh_bus.ONE_THREAD_RUNTIME`) must never
+Zenoh's runtime threads (one, in a drone: `session_config.ONE_THREAD_RUNTIME`) must never
 wait for Python. A Python callback on them takes the GIL for every sample; under a
 flood the daemon's loop holds it most of the time, and the one runtime thread, which
 also sends the link's keep-alives, queues behind it until the router's lease (1 s)
@@ -27,7 +27,7 @@ from swarmd.screen import Screen
 from swarmd.transport.inbox import PER_SOURCE_BYTES, PER_SOURCE_FRAMES, Inbox, Sample
 
 ANY = "any"  # the one source of an unscreened receiver (tests and benchmarks)
-MAX_SAMPLE_BYTES = 16 * 1024  # what a drone's link delivers at most (zenoh_bus.RX_LIMIT_BYTES)
+MAX_SAMPLE_BYTES = 16 * 1024  # what a drone's link delivers at most (session_config.RX_LIMIT_BYTES)
 
 
 class ReaderFailedError(RuntimeError):

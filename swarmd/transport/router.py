@@ -2,7 +2,7 @@
 
 Clients connect to it and it routes between them. It holds no application state, so
 a restarted router on the same endpoint is rejoined by every client: they keep
-retrying their connect endpoints (`zenoh_bus.RECONNECT_RETRY`) and re-declare their
+retrying their connect endpoints (`session_config.RECONNECT_RETRY`) and re-declare their
 tokens and subscriptions on the new link.
 """
 
@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from swarmd.transport import tls
-from swarmd.transport.zenoh_bus import DEFAULT_LEASE_S, ZenohConfig, router_session, zenoh_config
+from swarmd.transport.session_config import DEFAULT_LEASE_S, ZenohConfig, zenoh_config
+from swarmd.transport.zenoh_bus import router_session
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 STOP_POLL_S = 0.2

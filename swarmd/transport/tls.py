@@ -14,7 +14,7 @@ with the standard library alone: a drone process stays free of OpenSSL
 (`swarmd.without_openssl`), which `cryptography` would load, at 12 MB per process.
 
 `settings` turns the files into zenoh config keys (mutual TLS, the peer's name
-verified on connect); `swarmd.transport.zenoh_bus` applies them.
+verified on connect); `swarmd.transport.session_config` applies them.
 """
 
 from __future__ import annotations

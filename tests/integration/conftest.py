@@ -19,7 +19,8 @@ import pytest
 
 from swarmd.core.messages import DroneId
 from swarmd.transport import keys
-from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
+from swarmd.transport.session_config import zenoh_config
+from swarmd.transport.zenoh_bus import ZenohBus
 
 STARTUP_S = 60.0  # a Python process importing numpy and zenoh on a busy machine
 

@@ -30,7 +30,7 @@ from swarmd.codec import Decoder, unframe
 from swarmd.core.messages import Reveal
 from swarmd.geodesy import geodetic_to_enu
 from swarmd.mission import load_manifest
-from swarmd.transport.zenoh_bus import zenoh_config
+from swarmd.transport.session_config import zenoh_config
 from tests.integration.conftest import Processes, endpoint, free_port
 
 pytestmark = pytest.mark.integration

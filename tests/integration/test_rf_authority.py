@@ -20,7 +20,8 @@ from swarmd.crypto import Signer
 from swarmd.mission import load_manifest
 from swarmd.rfauth import EmitterAuthorisation, issue
 from swarmd.transport import keys
-from swarmd.transport.zenoh_bus import publisher_session, zenoh_config
+from swarmd.transport.session_config import zenoh_config
+from swarmd.transport.zenoh_bus import publisher_session
 from swarmd.vehicle import rf
 from tests.integration.conftest import wait_until
 from tests.integration.test_swarm_run import (

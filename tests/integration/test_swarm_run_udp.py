@@ -21,7 +21,7 @@ from launcher.runner import compose
 from swarmd.errors import ConfigError
 from swarmd.mission import load_manifest
 from swarmd.transport import tls
-from swarmd.transport.zenoh_bus import RX_LIMIT_BYTES, UDP_BATCH_BYTES, zenoh_config
+from swarmd.transport.session_config import RX_LIMIT_BYTES, UDP_BATCH_BYTES, zenoh_config
 from tests.integration.test_swarm_run import Runs, assert_safe, copy_mission, plan
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]

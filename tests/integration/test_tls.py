@@ -25,7 +25,7 @@ from launcher import cli
 from launcher.deploy import pki
 from swarmd.core.messages import DroneId, MessageKind
 from swarmd.transport import keys, tls
-from swarmd.transport.zenoh_bus import tls_client_config, zenoh_config
+from swarmd.transport.session_config import tls_client_config, zenoh_config
 from tests.integration.conftest import free_port, wait_until
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(300)]

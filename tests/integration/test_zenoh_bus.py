@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -22,7 +23,8 @@ from swarmd.eventlog import Decided, Exit, entries_of, read_log
 from swarmd.mission import load_manifest
 from swarmd.replay import replay
 from swarmd.transport import keys
-from swarmd.transport.zenoh_bus import ZenohBus, zenoh_config
+from swarmd.transport.session_config import zenoh_config
+from swarmd.transport.zenoh_bus import ZenohBus
 from tests.integration.conftest import (
     STARTUP_S,
     Observers,
@@ -59,7 +61,7 @@ def test_our_flags_fill_only_what_the_config_file_leaves_unset(tmp_path: Path) -
 # threads the test expects (argv[1]) are up: the runtime is then serving I/O.
 THREADS_OF_A_SESSION = """
 import json, os, sys, time
-from swarmd.transport.zenoh_bus import zenoh_config
+from swarmd.transport.session_config import zenoh_config
 import zenoh
 def names():
     tasks = os.listdir("/proc/self/task")
@@ -256,18 +258,25 @@ def test_five_swarmd_processes_fly_a_mission_through_one_router(
     print(f"\n5-process mission (K=2, time scale 20): {wall_s:.2f} s wall")
 
 
-def test_zenoh_is_imported_only_by_the_bus() -> None:
+IMPORTS_ZENOH = re.compile(r"^\s*(import zenoh|from zenoh\b)", re.MULTILINE)
+
+
+def test_zenoh_is_imported_only_by_the_transport() -> None:
     root = Path(__file__).resolve().parents[2]
     users = sorted(
         str(p.relative_to(root))
         for package in ("swarmd", "launcher", "adversary")
         for p in (root / package).rglob("*.py")
-        if "import zenoh" in p.read_text(encoding="utf-8")
+        if IMPORTS_ZENOH.search(p.read_text(encoding="utf-8"))
     )
     # The outsider attacker talks to Zenoh directly on purpose (raw sessions, publishers
     # at flood rates, tokens with any id): it is not a geoswarm process behind the bus.
     outsider = ["adversary/outsider.py", "adversary/outsider_attack.py"]
-    assert users == [*outsider, "swarmd/transport/zenoh_bus.py"]
+    assert users == [
+        *outsider,
+        "swarmd/transport/session_config.py",
+        "swarmd/transport/zenoh_bus.py",
+    ]
 
 
 @pytest.mark.integration

@@ -16,7 +16,7 @@ from launcher.deploy import pki
 from swarmd import cli as swarmd_cli
 from swarmd.errors import ConfigError
 from swarmd.transport import tls
-from swarmd.transport.zenoh_bus import tls_client_config, zenoh_config
+from swarmd.transport.session_config import tls_client_config, zenoh_config
 
 MISSION = "0123456789abcdef"
 NOW = datetime.datetime(2026, 12, 19, 12, 0, tzinfo=datetime.UTC)
