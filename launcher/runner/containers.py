@@ -8,7 +8,9 @@ exception, Ctrl-C or SIGTERM turned into `Interrupted`), it unpauses what is
 paused, saves every container's output to DIR/results/logs/<service>.out, and runs
 `compose down --volumes --remove-orphans`, with SIGINT and SIGTERM ignored until it
 is done. It then lists whatever of the project is left (containers, networks,
-volumes, by the compose project label) in `leftovers`: a clean run leaves none.
+volumes, by the compose project label) in `leftovers`: a clean run leaves none. A
+launcher killed outright cannot do any of that: a reaper process started with the
+project (`launcher.runner.reaper`) does it then.
 """
 
 from __future__ import annotations
@@ -24,10 +26,9 @@ from types import TracebackType
 
 from launcher.deploy.docker import DeployError, compose, docker
 from launcher.runner.compose import DRONE_LABEL, ROLE_LABEL, ComposePlan
+from launcher.runner.reaper import PROJECT_LABEL, SERVICE_LABEL, Reaper, left_behind, remove_project
 from swarmd.core.messages import DroneId
 
-PROJECT_LABEL = "com.docker.compose.project"
-SERVICE_LABEL = "com.docker.compose.service"
 UP_TIMEOUT_S = 600.0
 DOWN_TIMEOUT_S = 300.0
 STOP_GRACE_S = 10
@@ -72,6 +73,7 @@ class ContainerSwarm:
         self.containers: dict[str, Container] = {}
         self.leftovers: list[str] = []
         self.teardown_s: float | None = None
+        self._reaper: Reaper | None = None
 
     @property
     def drones(self) -> dict[DroneId, Container]:
@@ -87,6 +89,8 @@ class ContainerSwarm:
     def start(self) -> None:
         """`compose up -d` (the drones start once their router is healthy), then find
         every service's container."""
+        secrets = self.compose_file.parent / "secrets"
+        self._reaper = Reaper(self.project, self.plan.spec.log_dir, secrets)
         compose(self.project, self.compose_file, "up", "--detach", "--no-build",
                 timeout_s=UP_TIMEOUT_S)  # fmt: skip
         self._list()
@@ -122,6 +126,8 @@ class ContainerSwarm:
         try:
             self.teardown()
         finally:
+            if self._reaper is not None:
+                self._reaper.release()
             for signo, handler in previous.items():
                 signal.signal(signo, handler)
 
@@ -143,23 +149,9 @@ class ContainerSwarm:
         with contextlib.suppress(DeployError):
             compose(self.project, self.compose_file, "down", "--volumes", "--remove-orphans",
                     "--timeout", str(STOP_GRACE_S), timeout_s=DOWN_TIMEOUT_S)  # fmt: skip
-        self._force_remove()
-        self.leftovers = self.left_behind()
+        remove_project(self.project)  # what `down` could not (a compose tool killed mid-way)
+        self.leftovers = left_behind(self.project)
         self.teardown_s = time.monotonic() - started
-
-    def left_behind(self) -> list[str]:
-        """Everything docker still has of this project: 'container NAME', 'network ...'."""
-        label = f"label={PROJECT_LABEL}={self.project}"
-        queries = {
-            "container": ["ps", "--all", "--filter", label, "--format", "{{.Names}}"],
-            "network": ["network", "ls", "--filter", label, "--format", "{{.Name}}"],
-            "volume": ["volume", "ls", "--filter", label, "--format", "{{.Name}}"],
-        }
-        found = []
-        for kind, argv in queries.items():
-            listed = docker(*argv, check=False)
-            found += [f"{kind} {name}" for name in listed.stdout.split()]
-        return found
 
     def _list(self) -> None:
         """Find every container of the project (by its compose labels)."""
@@ -186,10 +178,3 @@ class ContainerSwarm:
             shown = docker("logs", container.container_id, check=False, timeout_s=60)
             with contextlib.suppress(OSError):
                 container.out_path.write_text(shown.stdout + shown.stderr, encoding="utf-8")
-
-    def _force_remove(self) -> None:
-        """What `down` could not remove (a compose tool killed mid-way, a daemon hiccup)."""
-        for leftover in self.left_behind():
-            kind, name = leftover.split(" ", 1)
-            argv = {"container": ["rm", "--force", "--volumes"], "network": ["network", "rm"]}
-            docker(*argv.get(kind, ["volume", "rm", "--force"]), name, check=False)

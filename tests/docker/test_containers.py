@@ -106,6 +106,29 @@ def test_each_drone_reads_its_own_clue_alone_and_sigterm_tears_down(
     assert {p["name"] for p in stopped} >= {"router", "drone-3"}
 
 
+def test_a_launcher_killed_outright_takes_its_containers_with_it(
+    zombie_mission: Path, tmp_path: Path, runs: Runs
+) -> None:
+    """SIGKILL leaves the launcher no teardown of its own: its reaper does it, paused
+    drone included (`launcher.runner.reaper`)."""
+    mission = copy_mission(zombie_mission, tmp_path / "sigkill")
+    run = runs.start(mission)
+    wait_until(
+        lambda: any(e["event"] == "start" for e in log_entries(mission, 0)), START_S, "drone 0"
+    )
+    containers = {p["name"]: p["container"] for p in run.processes()}
+    project = run.project()
+    assert project is not None and project_left(project) != []
+    subprocess.run(["docker", "pause", containers["drone-3"]], capture_output=True, check=True)
+    os.killpg(run.popen.pid, signal.SIGKILL)
+    run.popen.wait()
+    secrets = mission / "deploy" / "secrets"
+    wait_until(lambda: project_left(project) == [] and not secrets.exists(), 120.0, "the reaper")
+    # Every container's output is kept, as the launcher's own teardown keeps it.
+    saved = {p.name for p in (mission / "results" / "logs").glob("*.out")}
+    assert {"router.out", "drone-3.out"} <= saved
+
+
 def test_the_compose_file_flies_the_mission_by_hand(
     zombie_mission: Path, tmp_path: Path, image: str
 ) -> None:
