@@ -8,7 +8,8 @@ containers write to DIR/results/logs. When every drone container has exited (or 
 paused for good) it tears the project down, checks that nothing of it is left, and
 writes the summary.json and plot of `swarm run`, with container names, addresses and
 exit codes where a local run has pids. `--faults FILE` applies a schedule
-(`launcher.runner.faults`) to the containers and networks and records it.
+(`launcher.runner.faults`) to the containers and networks and records it;
+`--outsiders FILE` starts each keyless attacker in a container of its own.
 
 Exit: 0 success, 1 failed or aborted mission (or anything of the run left behind),
 2 bad input or no Docker, 128 + N after signal N.
@@ -39,6 +40,7 @@ from launcher.runner.containers import Container, ContainerSwarm, project_name
 from launcher.runner.fault_actions import ContainerFaults
 from launcher.runner.faults import Fault, Schedule, Scheduler, load_schedule, swarm_progress
 from launcher.runner.local import Interrupted, SwarmSpec
+from launcher.runner.outsiders import outsider_reports
 from launcher.runner.view import ProgressView
 from swarmd.config import write_json_atomic
 from swarmd.core.messages import DroneId
@@ -103,8 +105,6 @@ def _check_supported(args: argparse.Namespace, spec: SwarmSpec) -> None:
         raise ConfigError("--containers flies the kinematic vehicle, with no --gcs, only")
     if getattr(spec, "test_drop_fraction", 0.0):
         raise ConfigError("--containers takes no --test-drop-fraction (use a netem fault)")
-    if spec.outsiders:
-        raise ConfigError("--containers takes no --outsiders yet (run them by hand)")
     compose_tool()  # DeployError now, not mid-run, if there is no compose tool
 
 
@@ -268,6 +268,9 @@ def container_summary(
         "mission_time_s": max((t.log.mission_time_s for t in watch.tails.values()), default=0.0),
         "router_restarts": watch.router_restarts,
         "faults": [] if watch.scheduler is None else watch.scheduler.report(),
+        "outsider_attacks": outsider_reports(
+            compose.outsider_logs(watch.spec.log_dir), watch.spec.outsiders
+        ),
         "teardown": {"seconds": swarm.teardown_s, "left_behind": swarm.leftovers},
         "ended": watch.ended,
         "logs": str(watch.spec.log_dir),

@@ -1,4 +1,5 @@
-"""The compose file of a mission: a router, one container per drone, zombies, emitters.
+"""The compose file of a mission: a router, a container per drone, zombies, emitters,
+outsiders.
 
 `ComposePlan.create` decides the layout from a `SwarmSpec` (the same one the local
 runner starts processes from, so both fly the same mission) and an optional fault
@@ -25,6 +26,10 @@ policies, the image's uid) are data, in deploy/compose.json.
 - Links: the drones dial their router over the spec's transport (tcp/ or udp/,
   launcher.runner.links); a router listens on tcp/ too, for its healthcheck and the
   other sites' routers.
+- Outsiders (`--outsiders`): each attacker is a container on the hub's network with
+  the manifest (public), under TLS the CA certificate (public), and a folder of their
+  own, DIR/results/logs/outsiders, for their stats and a sniffer's records: no clue,
+  key, certificate or drone's log.
 - NET_ADMIN is added only to the drones a netem fault of the schedule degrades.
 """
 
@@ -32,6 +37,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,6 +48,7 @@ from launcher.deploy import yamltext
 from launcher.runner.faults import Schedule
 from launcher.runner.links import endpoint, router_endpoints
 from launcher.runner.local import SwarmSpec
+from launcher.runner.outsiders import outsider_argv
 from swarmd.config import write_bytes_atomic
 from swarmd.core.messages import DroneId
 from swarmd.mission import Manifest
@@ -51,6 +58,7 @@ IN_MANIFEST = "/mission/manifest.json"
 IN_ZENOH = "/mission/zenoh.json5"
 IN_LOGS = "/logs"
 IN_SECRETS = "/run/secrets"
+OUTSIDER_LOGS = "outsiders"  # under the run's log folder: what outsiders write
 BACKBONE = "backbone"
 ROLE_LABEL = "org.geoswarm.role"
 DRONE_LABEL = "org.geoswarm.drone"
@@ -163,6 +171,8 @@ def document(plan: ComposePlan, base: Path) -> dict[str, Any]:
         services[f"drone-{int(drone)}"] = _drone(plan, drone, base)
     for emitter in plan.spec.emitters:
         services[f"emitter-{emitter.emitter_id}"] = _emitter(plan, emitter, base)
+    for attack in plan.spec.outsiders:
+        services[f"outsider-{attack.label}"] = _outsider(plan, attack, base)
     networks = {s.network: dict(plan.template["network"]) for s in plan.sites}
     if len(plan.sites) > 1:
         networks[BACKBONE] = dict(plan.template["network"])
@@ -282,6 +292,34 @@ def _emitter(plan: ComposePlan, emitter: Any, base: Path) -> dict[str, Any]:
     return service
 
 
+def _outsider(plan: ComposePlan, attack: Any, base: Path) -> dict[str, Any]:
+    hub = plan.sites[0]
+    tls_ca = None if plan.spec.tls_dir is None else Path(IN_SECRETS) / tls.CA_CERT
+    service = _role(plan, "outsider")
+    service["command"] = outsider_argv(
+        ["swarm-adversary"],
+        attack,
+        manifest=Path(IN_MANIFEST),
+        log_dir=Path(IN_LOGS),
+        transport=_client_flags(plan, hub),
+        tls_ca=tls_ca,
+    )
+    service["secrets"] = [] if tls_ca is None else [tls.CA_CERT]
+    service["volumes"] = [
+        f"{_relative(plan.spec.manifest_path, base)}:{IN_MANIFEST}:ro",
+        f"{_relative(outsider_logs(plan.spec.log_dir), base)}:{IN_LOGS}",
+    ]
+    service["networks"] = [hub.network]
+    service["depends_on"] = {hub.router: {"condition": "service_healthy"}}
+    service["labels"] = {ROLE_LABEL: "outsider"}
+    return service
+
+
+def outsider_logs(log_dir: Path) -> Path:
+    """The folder the outsiders' containers write their stats and records to."""
+    return log_dir / OUTSIDER_LOGS
+
+
 def _client_flags(plan: ComposePlan, site: Site) -> list[str]:
     link = endpoint(plan.port, plan.spec.transport, site.router)
     return ["--mode", "client", "--zenoh-connect", link]
@@ -383,6 +421,10 @@ def _fresh_logs(plan: ComposePlan) -> None:
             log = logs / f"drone-{int(drone)}.jsonl"
             log.touch(mode=0o644)
             _hand_over(plan, log)
+    if plan.spec.outsiders:  # a previous run's stats must never pass for this one's
+        shutil.rmtree(outsider_logs(logs), ignore_errors=True)
+        outsider_logs(logs).mkdir(mode=0o755)
+        _hand_over(plan, outsider_logs(logs))
 
 
 def _hand_over(plan: ComposePlan, path: Path) -> None:

@@ -338,7 +338,7 @@ class Swarm:
     def _start_outsider(self, attack: Attack) -> Child:
         s = self.spec
         argv = outsider_argv(
-            s.python,
+            [s.python, "-m", "adversary.cli"],
             attack,
             manifest=s.manifest_path,
             log_dir=s.log_dir,

@@ -1,8 +1,9 @@
 """The outsiders of a `swarm run --outsiders FILE`: how each is started, what it did.
 
-Each `adversary.outsider_schedule.Attack` is one `swarm-adversary outsider` child,
-started before the drones (it is on the network first) with the run's transport
-flags and nothing else: it holds no clue, no key and no certificate, so it is not
+Each `adversary.outsider_schedule.Attack` is one `swarm-adversary outsider` child (a
+container of its own under `--containers`, `launcher.runner.compose`), started before
+the drones (it is on the network first) with the run's transport flags and nothing
+else: it holds no clue, no key and no certificate, so it is not
 given the run's `--zenoh-config` either (that file may hold credentials). Under TLS
 it is told the CA certificate, which is public, and presents none. It writes its
 stats to `logs/outsider-<name>.json` when the launcher stops it (SIGTERM), and a
@@ -14,6 +15,7 @@ drones refused from outsiders).
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +28,7 @@ def stats_path(log_dir: Path, attack: Attack) -> Path:
 
 
 def outsider_argv(
-    python: str,
+    program: Sequence[str],
     attack: Attack,
     *,
     manifest: Path,
@@ -34,14 +36,20 @@ def outsider_argv(
     transport: list[str],
     tls_ca: Path | None = None,
 ) -> list[str]:
-    """The command line of one outsider child."""
-    argv = [python, "-m", "adversary.cli", "outsider", *attack_flags(attack)]
+    """The command line of one outsider: `program` (`swarm-adversary`, or a Python and
+    `-m adversary.cli`) and its flags, its files at the paths it sees them under."""
+    argv = [*program, "outsider", *attack_flags(attack)]
     argv += ["--manifest", str(manifest), "--stats", str(stats_path(log_dir, attack))]
     if attack.mode == "sniff":
-        argv += ["--out", str(log_dir / f"outsider-{attack.label}.jsonl")]
+        argv += ["--out", str(records_path(log_dir, attack))]
     if tls_ca is not None:
         argv += ["--tls-ca", str(tls_ca)]
     return [*argv, "--no-multicast", *transport]
+
+
+def records_path(log_dir: Path, attack: Attack) -> Path:
+    """Where a sniffer writes what it heard."""
+    return log_dir / f"outsider-{attack.label}.jsonl"
 
 
 def clear_stale(log_dir: Path, attack: Attack) -> None:

@@ -86,7 +86,7 @@ def test_the_flags_say_what_the_entry_says() -> None:
 
 def test_the_launcher_gives_an_outsider_no_credentials(tmp_path: Path) -> None:
     argv = outsider_argv(
-        "python",
+        ["python", "-m", "adversary.cli"],
         Attack("sniff"),
         manifest=tmp_path / "manifest.json",
         log_dir=tmp_path,
