@@ -35,8 +35,9 @@ class _Outsiders:
         except ConfigError:
             return "ConfigError"
         for attack in attacks:
+            program = ["python", "-m", "adversary.cli"]
             argv = outsider_argv(
-                "python", attack, manifest=Path("m.json"), log_dir=Path("logs"), transport=[]
+                program, attack, manifest=Path("m.json"), log_dir=Path("logs"), transport=[]
             )
             named = dataclasses.replace(attack, name=attack.label)
             again = _from_flags(attack_flags(attack))

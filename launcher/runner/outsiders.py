@@ -15,7 +15,6 @@ drones refused from outsiders).
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +27,7 @@ def stats_path(log_dir: Path, attack: Attack) -> Path:
 
 
 def outsider_argv(
-    program: Sequence[str],
+    program: list[str],
     attack: Attack,
     *,
     manifest: Path,
