@@ -42,7 +42,6 @@ import contextlib
 import importlib.util
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -54,6 +53,7 @@ from typing import Any
 
 from launcher import cli
 from launcher.results.provenance import code_state, machine
+from launcher.runner.links import free_ports
 from swarmd import eventlog
 
 
@@ -125,7 +125,7 @@ def start_wait(n: int, rate: float, size: int, seconds: float) -> dict[str, Any]
     with tempfile.TemporaryDirectory(prefix="geoswarm-flood-wait-") as work:
         mission = _plan(Path(work) / "m", n, 1)
         manifest = json.loads((mission / "manifest.json").read_text())
-        port = _free_port()
+        port = free_ports(1)[0]
         endpoint = f"tcp/127.0.0.1:{port}"
         children: list[subprocess.Popen[bytes]] = []
         try:
@@ -199,12 +199,6 @@ def _exit_line(log: Path) -> dict[str, Any]:
         if record.get("event") == "exit":
             return record
     return {}
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def _plan(mission: Path, n: int, waypoints: int) -> Path:

@@ -28,7 +28,6 @@ import argparse
 import contextlib
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -39,6 +38,7 @@ from typing import Any
 
 from launcher import cli
 from launcher.results.provenance import code_state, machine
+from launcher.runner.links import free_ports
 from swarmd.cli import drone_screen
 from swarmd.core.messages import DroneId, MessageKind
 from swarmd.crypto import PairwiseMacs, Signer
@@ -77,7 +77,7 @@ def measure(work: Path, args: argparse.Namespace) -> dict[str, Any]:
         if cli.main(plan) != 0:
             raise SystemExit("flood_capacity: the plan failed")
     manifest = load_manifest(mission / "manifest.json")
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
     load_before = os.getloadavg()
     py = sys.executable
     router = subprocess.Popen(
@@ -241,12 +241,6 @@ def _cpu_s(pid: int) -> float | None:
 
 def _ms(seconds: float) -> float:
     return round(seconds * 1000, 1)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -422,9 +422,10 @@ def _fresh_logs(plan: ComposePlan) -> None:
             log.touch(mode=0o644)
             _hand_over(plan, log)
     if plan.spec.outsiders:  # a previous run's stats must never pass for this one's
-        shutil.rmtree(outsider_logs(logs), ignore_errors=True)
-        outsider_logs(logs).mkdir(mode=0o755)
-        _hand_over(plan, outsider_logs(logs))
+        folder = outsider_logs(logs)
+        shutil.rmtree(folder, ignore_errors=True)
+        folder.mkdir(mode=0o755)
+        _hand_over(plan, folder)
 
 
 def _hand_over(plan: ComposePlan, path: Path) -> None:

@@ -26,7 +26,14 @@ from types import TracebackType
 
 from launcher.deploy.docker import DeployError, compose, docker
 from launcher.runner.compose import DRONE_LABEL, ROLE_LABEL, ComposePlan
-from launcher.runner.reaper import PROJECT_LABEL, SERVICE_LABEL, Reaper, left_behind, remove_project
+from launcher.runner.reaper import (
+    PROJECT_LABEL,
+    SERVICE_LABEL,
+    Reaper,
+    left_behind,
+    remove_project,
+    save_output,
+)
 from swarmd.core.messages import DroneId
 
 UP_TIMEOUT_S = 600.0
@@ -175,6 +182,4 @@ class ContainerSwarm:
 
     def _save_outputs(self) -> None:
         for container in self.containers.values():
-            shown = docker("logs", container.container_id, check=False, timeout_s=60)
-            with contextlib.suppress(OSError):
-                container.out_path.write_text(shown.stdout + shown.stderr, encoding="utf-8")
+            save_output(container.container_id, container.out_path)

@@ -74,9 +74,9 @@ def reap(project: str, logs: Path, secrets: Path) -> list[str]:
     containers = [line.split(SEP) for line in listed.stdout.splitlines() if SEP in line]
     for container_id, service in containers:
         docker("unpause", container_id, check=False)
-        _save_output(container_id, logs / f"{service}.out")
-    for container_id, _ in containers:
-        docker("rm", "--force", "--volumes", container_id, check=False)
+        out = logs / f"{service}.out"
+        if not out.exists():  # the launcher saved it before it died
+            save_output(container_id, out)
     remove_project(project)
     shutil.rmtree(secrets, ignore_errors=True)
     return left_behind(project)
@@ -105,10 +105,8 @@ def remove_project(project: str) -> None:
         docker(*argv.get(kind, ["volume", "rm", "--force"]), name, check=False)
 
 
-def _save_output(container_id: str, path: Path) -> None:
-    """The container's output, unless the launcher saved it already (or it is gone)."""
-    if path.exists():
-        return
+def save_output(container_id: str, path: Path) -> None:
+    """What the container printed, to `path` (nothing if docker or the disk fails)."""
     with contextlib.suppress(DeployError, OSError):
         shown = docker("logs", container_id, check=False, timeout_s=60)
         path.write_text(shown.stdout + shown.stderr, encoding="utf-8")
