@@ -3,14 +3,18 @@
 `Outsider` runs one mode on one open Zenoh session: it listens (zenoh's callbacks
 only append to a bounded deque; the loop drains it), follows the mission's step from
 the frames it can verify, waits `start_after_s`, then paces its sends against the
-clock: at every tick it sends what the rate says is due by now, at most MAX_BURST,
-so the rate it reaches (`Stats.as_json()["achieved_hz"]`) is measured, not assumed.
+clock: at every tick it sends what the rate says is due by the tick after next, at
+most MAX_BURST, so the rate it reaches (`Stats.as_json()["achieved_hz"]`) is measured,
+not assumed, and, as long as the host keeps up, not below the rate it was set: a
+schedule due only by now ends a tick behind (and a sleep's overshoot more), which
+at 2 x 10^4/s over 8 s read 19,995/s.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import math
 import random
 import threading
 import time
@@ -31,6 +35,7 @@ from swarmd.mission import Manifest
 from swarmd.transport import keys
 
 TICK_S = 0.002  # pacing granularity: at 2 x 10^4/s, 40 messages per tick
+LEAD_S = 2 * TICK_S  # how far ahead of the clock the schedule is kept
 IDLE_TICK_S = 0.05  # sniff and impersonate: how often the listener is drained
 MAX_BURST = 2000  # messages per tick at most, so a stall is not followed by a spike
 LISTEN_QUEUE = 65_536
@@ -229,7 +234,8 @@ class Outsider:
             if ends is not None and now >= ends:
                 return
             self.drain()
-            due = min(MAX_BURST, int(rate * (now - started)) - self.stats.sent) if rate else 0
+            ahead = math.ceil(rate * (now + LEAD_S - started)) - self.stats.sent
+            due = min(MAX_BURST, ahead) if rate else 0
             if self.attack.mode == "flood" and due > 0:
                 self._flood(due)
             for _ in range(max(0, due) if self.attack.mode != "flood" else 0):
