@@ -210,14 +210,25 @@ def test_drones_that_lose_frames_on_purpose_still_fly_the_mission_safely(
     assert code == 0 and summary["success"], summary["outcome"]
 
 
+@pytest.fixture(scope="module")
+def mission_5_steps(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """As `mission_2d`, with 5 waypoints: more to lose, so that relays are sure to be due."""
+    return plan(tmp_path_factory.mktemp("m5"), drones=7, dim=2, waypoints=5, faults=1, seed=1)
+
+
 def test_lost_frames_are_recovered_over_zenoh_with_a_silent_liar_at_the_budget(
-    mission_2d: Path, tmp_path: Path, runs: Runs
+    mission_5_steps: Path, tmp_path: Path, runs: Runs
 ) -> None:
-    """The recovery of swarmd.core.recovery over real Zenoh: at 8 % loss in every intake
+    """The recovery of swarmd.core.recovery over real Zenoh: at 12 % loss in every intake
     and a silent liar at the budget, the honest drones ask for what they lost, answer and
-    relay, vouch for lost commitments, and finish."""
-    mission = copy_mission(mission_2d, tmp_path / "recovering")
-    flags = ["--test-drop-fraction", "0.08", "--seed", "5", "--zombies", "1"]
+    relay, vouch for lost commitments, and finish.
+
+    Relays answer only an asker's second ask of an attempt, which comes when the owner's
+    answer too was lost, so how many there are is chance. At 8 % and 3 waypoints they
+    numbered 2-3 a run, and a CI run on 2026-12-24 had none (its 8 asks were all
+    answered at the first); here six runs had 2-10 (mean 6)."""
+    mission = copy_mission(mission_5_steps, tmp_path / "recovering")
+    flags = ["--test-drop-fraction", "0.12", "--seed", "5", "--zombies", "1"]
     code, summary = runs.start(mission, *flags, "--strategy", "withhold").finish()
     assert_safe(summary)
     recovery = summary["recovery"]
