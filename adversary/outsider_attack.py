@@ -234,8 +234,8 @@ class Outsider:
             if ends is not None and now >= ends:
                 return
             self.drain()
-            ahead = math.ceil(rate * (now + LEAD_S - started)) - self.stats.sent
-            due = min(MAX_BURST, ahead) if rate else 0
+            # At rate 0 (sniff, impersonate) nothing is ever due: due <= 0.
+            due = min(MAX_BURST, math.ceil(rate * (now + LEAD_S - started)) - self.stats.sent)
             if self.attack.mode == "flood" and due > 0:
                 self._flood(due)
             for _ in range(max(0, due) if self.attack.mode != "flood" else 0):

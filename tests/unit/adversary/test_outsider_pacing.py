@@ -102,7 +102,7 @@ def test_a_flood_stopped_by_a_signal_reports_at_least_its_rate(
     stats, session = fly(mission, monkeypatch, attack, FakeClock(overshoot_s))
     report = stats.as_json()
     assert report["achieved_hz"] >= 20_000
-    # Ahead of the clock by the lead alone, not by a burst: within a tick and a half.
+    # Ahead of the clock by the lead alone, not by a burst: within one and a half leads.
     assert report["achieved_hz"] <= 20_000 * (1 + 1.5 * outsider_attack.LEAD_S / stats.active_s)
     tokens = stats.by_family.get("liveliness", 0)
     assert len(session.puts) + tokens == stats.sent
