@@ -214,11 +214,25 @@ def test_swarm_run_starts_one_sitl_per_drone_and_flies_it(
     assert no_port_held_by_us(mission)
 
 
+@pytest.fixture(scope="module")
+def long_mission(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The conftest's mission with 6 waypoints instead of 2: the same start-up, and a
+    flight long enough that a deadline after take-off falls within it. The 2-waypoint
+    mission flew in 13.6 s, start-up included, and one CI run finished it inside the
+    12 s deadline (exit 0); this one takes 32.5 s, and takes off at the same 5 s."""
+    out = tmp_path_factory.mktemp("long-mission")
+    argv = ["-m", "launcher.cli", "plan", "--out", str(out), "--drones", str(DRONES)]
+    argv += ["--dim", "2", "--waypoints", "6", "--seed", "11", "--faults", "0", "--force"]
+    subprocess.run([sys.executable, *argv], check=True, capture_output=True, timeout=120)
+    return out
+
+
 @pytest.mark.integration
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGINT", "timeout"])
 def test_a_signal_or_a_timeout_leaves_no_sitl_and_no_held_port(
-    mission: Path, fake_sitl: list[str], how: str
+    long_mission: Path, fake_sitl: list[str], how: str
 ) -> None:
+    mission = long_mission
     flags = [*fake_sitl, "--timeout", "12"] if how == "timeout" else fake_sitl
     shutil.rmtree(mission / "results", ignore_errors=True)  # an earlier test's log and pids
     argv = [sys.executable, "-m", "launcher.cli", "run", str(mission), "--json", *flags]
