@@ -64,20 +64,18 @@ def flight_s(mission: Path) -> float:
     return float(max(e["t_wall"] for e in entries if e["event"] == "exit") - started)
 
 
-def commit_phase_s(mission: Path) -> float:
-    """The median wall time from entering `commit` to entering `reveal`, per attempt."""
-    spans = []
+def commit_phases_s(mission: Path) -> dict[tuple[int, int, int], float]:
+    """Wall seconds from entering `commit` to entering `reveal`, by (drone, step, attempt)."""
+    spans = {}
     for drone in range(DRONES):
         entered: dict[tuple[int, int, str], float] = {}
         for e in log_entries(mission, drone):
             if e["event"] == "phase":
                 entered.setdefault((e["step"], e["attempt"], e["phase"]), e["t_wall"])
-        spans += [
-            entered[(step, attempt, "reveal")] - t
-            for (step, attempt, phase), t in entered.items()
-            if phase == "commit" and (step, attempt, "reveal") in entered
-        ]
-    return float(statistics.median(spans))
+        for (step, attempt, phase), t in entered.items():
+            if phase == "commit" and (step, attempt, "reveal") in entered:
+                spans[(drone, step, attempt)] = entered[(step, attempt, "reveal")] - t
+    return spans
 
 
 def others(*excluded: int) -> list[int]:
@@ -187,8 +185,14 @@ def test_netem_on_every_drone_slows_the_mission_but_it_completes(
     assert_safe(slow)
     assert "netem" in slow["faults"][0]["detail"] or "NFQUEUE" in slow["faults"][0]["detail"]
     flights = {name: flight_s(m) for name, m in (("clean", clean_dir), ("netem", slow_dir))}
-    commits = {name: commit_phase_s(m) for name, m in (("clean", clean_dir), ("netem", slow_dir))}
-    print(f"\nfirst start to last exit, wall s: {flights}; median commit phase: {commits}")
     # Every commitment reaches its peers 80-120 ms late: the commit phase, which ends
-    # once every live member's commitment is in, shows it.
-    assert commits["netem"] > commits["clean"] + 0.05
+    # once every live member's commitment is in, shows it. Compared drone by drone and
+    # step by step: which drones pass through `commit` at all (a late one may adopt
+    # instead) differs between two flights, and the median of one flight's spans against
+    # the other's moved by 29-117 ms in three runs where the paired median moved by 90-191.
+    clean_spans, slow_spans = commit_phases_s(clean_dir), commit_phases_s(slow_dir)
+    both = clean_spans.keys() & slow_spans.keys()
+    later = statistics.median(slow_spans[k] - clean_spans[k] for k in both)
+    print(f"\nfirst start to last exit, wall s: {flights}; commit phase later by {later:.3f} s")
+    assert len(both) >= DRONES  # at least a step's worth of commit phases in both flights
+    assert later > 0.05
